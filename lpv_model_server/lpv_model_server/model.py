@@ -1,0 +1,371 @@
+"""Value types: a state-space model and a set of models on a 1-D parameter grid.
+
+The model of eq. (1) and (16) of Al-Jiboory et al. (2017)::
+
+    x' = A x + B u + E w
+    y  = C x + D u
+
+with control inputs ``u``, disturbance inputs ``w`` (the paper's "D" matrix of
+eq. (16) is called ``E`` here to keep ``D`` for the feed-through) and outputs
+``y``.  Both types are frozen; their arrays are read-only copies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import DimensionError, GridError, InvalidValueError
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    import control
+
+__all__ = ["StateSpaceModel", "ModelSet", "as_matrix"]
+
+FloatArray = NDArray[np.float64]
+
+
+def as_matrix(value: ArrayLike, name: str, shape: tuple[int | None, int | None], *, where: str = "") -> FloatArray:
+    """Validate one real matrix: 2-D, the given shape (``None``: any), finite.
+
+    Parameters
+    ----------
+    value : array_like
+        The matrix.
+    name : str
+        Its name in error messages ("A", "B", ...).
+    shape : tuple
+        Expected ``(rows, cols)``; ``None`` accepts any size.
+    where : str, optional
+        Location prefix for messages, e.g. ``"grid point 3: "``.
+
+    Returns
+    -------
+    numpy.ndarray
+        A read-only float64 copy.
+    """
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError(f"{where}matrix {name} is not a real numeric array: {exc}") from None
+    if arr.ndim != 2:
+        raise DimensionError(f"{where}matrix {name} has {arr.ndim} dimension(s) (shape {arr.shape}) but should be 2-D")
+    exp = tuple(arr.shape[k] if s is None else s for k, s in enumerate(shape))
+    if arr.shape != exp:
+        want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+        raise DimensionError(f"{where}matrix {name} has shape {arr.shape} but should be {want}")
+    if not np.all(np.isfinite(arr)):
+        r, c = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidValueError(f"{where}matrix {name} has a non-finite entry {arr[r, c]} at ({r}, {c})")
+    arr.setflags(write=False)
+    return arr
+
+
+def _names(value: Sequence[str] | None, count: int, prefix: str, label: str, where: str) -> tuple[str, ...]:
+    if value is None:
+        return tuple(f"{prefix}{k}" for k in range(count))
+    names = tuple(str(v) for v in value)
+    if len(names) != count:
+        raise DimensionError(f"{where}{label} has {len(names)} names but the model has {count}")
+    return names
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpaceModel:
+    """A continuous-time LTI model ``x' = A x + B u + E w, y = C x + D u``.
+
+    Parameters
+    ----------
+    a : array_like, shape (n, n)
+        State matrix (1/s).
+    b : array_like, shape (n, nu)
+        Control input matrix.
+    c : array_like, shape (ny, n)
+        Output matrix.
+    d : array_like, shape (ny, nu), optional
+        Feed-through; zero when omitted.
+    e : array_like, shape (n, nw), optional
+        Disturbance input matrix; no disturbance (``nw = 0``) when omitted.
+    state_names, input_names, disturbance_names, output_names : sequence of str, optional
+        Signal names; ``x0, x1, ...``, ``u0, ...``, ``w0, ...``, ``y0, ...`` by default.
+    where : str, optional
+        Location prefix for validation messages (not stored).
+    """
+
+    a: FloatArray
+    b: FloatArray
+    c: FloatArray
+    d: FloatArray = field(default=None)  # type: ignore[assignment]
+    e: FloatArray = field(default=None)  # type: ignore[assignment]
+    state_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    input_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    disturbance_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    output_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    where: str = field(default="", repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        w = self.where
+        a = as_matrix(self.a, "A", (None, None), where=w)
+        n = a.shape[0]
+        if a.shape[1] != n:
+            raise DimensionError(f"{w}matrix A has shape {a.shape} but should be square")
+        b = as_matrix(self.b, "B", (n, None), where=w)
+        c = as_matrix(self.c, "C", (None, n), where=w)
+        nu, ny = b.shape[1], c.shape[0]
+        d = as_matrix(np.zeros((ny, nu)) if self.d is None else self.d, "D", (ny, nu), where=w)
+        e = as_matrix(np.zeros((n, 0)) if self.e is None else self.e, "E", (n, None), where=w)
+        set_ = object.__setattr__
+        set_(self, "a", a)
+        set_(self, "b", b)
+        set_(self, "c", c)
+        set_(self, "d", d)
+        set_(self, "e", e)
+        set_(self, "state_names", _names(self.state_names, n, "x", "state_names", w))
+        set_(self, "input_names", _names(self.input_names, nu, "u", "input_names", w))
+        set_(self, "disturbance_names", _names(self.disturbance_names, e.shape[1], "w", "disturbance_names", w))
+        set_(self, "output_names", _names(self.output_names, ny, "y", "output_names", w))
+        set_(self, "where", "")
+
+    @property
+    def n_states(self) -> int:
+        """Number of states ``n``."""
+        return int(self.a.shape[0])
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of control inputs ``nu``."""
+        return int(self.b.shape[1])
+
+    @property
+    def n_disturbances(self) -> int:
+        """Number of disturbance inputs ``nw``."""
+        return int(self.e.shape[1])
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of outputs ``ny``."""
+        return int(self.c.shape[0])
+
+    @property
+    def poles(self) -> NDArray[np.complex128]:
+        """Eigenvalues of ``A`` (rad/s), sorted by natural frequency."""
+        lam = np.linalg.eigvals(self.a)
+        return lam[np.lexsort((lam.imag, np.abs(lam)))]
+
+    def with_arrays(self, **arrays: ArrayLike) -> StateSpaceModel:
+        """Return a copy with some of ``a, b, c, d, e`` replaced (names kept when sizes allow)."""
+        kw: dict[str, Any] = {k: getattr(self, k) for k in ("a", "b", "c", "d", "e")}
+        kw.update(arrays)
+        return StateSpaceModel(
+            kw["a"], kw["b"], kw["c"], kw["d"], kw["e"],
+            state_names=self.state_names if np.shape(kw["a"])[0] == self.n_states else None,
+            input_names=self.input_names, disturbance_names=self.disturbance_names,
+            output_names=self.output_names,
+        )
+
+    def to_control(self, *, include_disturbance: bool = True) -> control.StateSpace:
+        """Convert to :class:`control.StateSpace`.
+
+        Parameters
+        ----------
+        include_disturbance : bool, optional
+            When true (default) the inputs are ``[u, w]`` with ``D = [D, 0]``.
+        """
+        import control
+
+        if include_disturbance:
+            b = np.hstack([self.b, self.e])
+            d = np.hstack([self.d, np.zeros((self.n_outputs, self.n_disturbances))])
+            inputs = list(self.input_names + self.disturbance_names)
+        else:
+            b, d, inputs = self.b, self.d, list(self.input_names)
+        return control.ss(self.a, b, self.c, d, inputs=inputs, outputs=list(self.output_names),
+                          states=list(self.state_names))
+
+    @classmethod
+    def from_control(cls, sys: control.StateSpace, *, n_disturbances: int = 0) -> StateSpaceModel:
+        """Build from :class:`control.StateSpace`; its last ``n_disturbances`` inputs become ``w``.
+
+        Raises
+        ------
+        InvalidValueError
+            If the system is discrete-time or ``n_disturbances`` is out of range.
+        """
+        if getattr(sys, "dt", 0) not in (0, None):
+            raise InvalidValueError(f"system is discrete-time (dt={sys.dt}); only continuous-time models are supported")
+        nin = int(sys.ninputs)
+        if not 0 <= n_disturbances <= nin:
+            raise InvalidValueError(f"n_disturbances={n_disturbances} but the system has {nin} inputs")
+        nu = nin - n_disturbances
+        names = list(sys.input_labels)
+        d = np.asarray(sys.D)
+        if n_disturbances and np.any(d[:, nu:] != 0):
+            raise InvalidValueError("the disturbance inputs have a non-zero feed-through, which this model type has not")
+        return cls(
+            sys.A, np.asarray(sys.B)[:, :nu], sys.C, d[:, :nu], np.asarray(sys.B)[:, nu:],
+            state_names=list(sys.state_labels), input_names=names[:nu],
+            disturbance_names=names[nu:], output_names=list(sys.output_labels),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ModelSet:
+    """LTI models gridded over one scheduling parameter (Mach), eq. (1).
+
+    Parameters
+    ----------
+    parameter : array_like, shape (p,)
+        Strictly increasing, finite parameter values.
+    models : sequence of StateSpaceModel, length p
+        One model per point; all with the same dimensions and signal names.
+    rigid_states : sequence of int, optional
+        Indices of the rigid-body states (e.g. the short period) kept apart
+        from the aeroelastic modes.
+    parameter_name : str, optional
+        Name of the scheduling parameter, ``"mach"`` by default.
+    """
+
+    parameter: FloatArray
+    models: tuple[StateSpaceModel, ...]
+    rigid_states: tuple[int, ...] = ()
+    parameter_name: str = "mach"
+
+    def __post_init__(self) -> None:
+        models = tuple(self.models)
+        if not models:
+            raise GridError("the model set is empty: at least one grid point is needed")
+        try:
+            par = np.array(self.parameter, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise InvalidValueError(f"parameter values are not numeric: {exc}") from None
+        if par.size != len(models):
+            raise DimensionError(f"{par.size} parameter values but {len(models)} models")
+        if not np.all(np.isfinite(par)):
+            k = int(np.argmax(~np.isfinite(par)))
+            raise InvalidValueError(f"parameter value at grid point {k} is {par[k]}")
+        steps = np.diff(par)
+        if np.any(steps <= 0):
+            k = int(np.argmax(steps <= 0))
+            raise GridError(
+                f"parameter values must be strictly increasing: point {k + 1} ({par[k + 1]}) "
+                f"does not exceed point {k} ({par[k]})")
+        ref = models[0]
+        for i, mdl in enumerate(models):
+            if not isinstance(mdl, StateSpaceModel):
+                raise InvalidValueError(f"grid point {i}: expected a StateSpaceModel, got {type(mdl).__name__}")
+            dims, want = _dims(mdl), _dims(ref)
+            if dims != want:
+                raise DimensionError(
+                    f"grid point {i}: (n, nu, nw, ny) = {dims} but grid point 0 has {want}")
+        rigid = tuple(int(k) for k in self.rigid_states)
+        n = ref.n_states
+        if len(set(rigid)) != len(rigid) or any(not 0 <= k < n for k in rigid):
+            raise InvalidValueError(f"rigid_states {rigid} must be distinct state indices in [0, {n})")
+        par.setflags(write=False)
+        object.__setattr__(self, "parameter", par)
+        object.__setattr__(self, "models", models)
+        object.__setattr__(self, "rigid_states", rigid)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        parameter: ArrayLike,
+        a: ArrayLike,
+        b: ArrayLike,
+        c: ArrayLike,
+        d: ArrayLike | None = None,
+        e: ArrayLike | None = None,
+        *,
+        rigid_states: Sequence[int] = (),
+        state_names: Sequence[str] | None = None,
+        input_names: Sequence[str] | None = None,
+        disturbance_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+        parameter_name: str = "mach",
+    ) -> ModelSet:
+        """Build from stacked arrays ``A (p, n, n)``, ``B (p, n, nu)``, ... ."""
+        stacks = {"A": a, "B": b, "C": c, "D": d, "E": e}
+        arrs: dict[str, Any] = {}
+        for key, val in stacks.items():
+            if val is None:
+                arrs[key] = None
+                continue
+            arr = np.asarray(val)
+            if arr.ndim != 3:
+                raise DimensionError(f"stacked {key} has shape {arr.shape} but should be 3-D (p, rows, cols)")
+            arrs[key] = arr
+        p = arrs["A"].shape[0]
+        for key, arr in arrs.items():
+            if arr is not None and arr.shape[0] != p:
+                raise DimensionError(f"stacked {key} holds {arr.shape[0]} models but A holds {p}")
+        models = tuple(
+            StateSpaceModel(
+                arrs["A"][i], arrs["B"][i], arrs["C"][i],
+                None if arrs["D"] is None else arrs["D"][i],
+                None if arrs["E"] is None else arrs["E"][i],
+                state_names=state_names, input_names=input_names,
+                disturbance_names=disturbance_names, output_names=output_names,
+                where=f"grid point {i}: ",
+            )
+            for i in range(p)
+        )
+        return cls(parameter, models, tuple(rigid_states), parameter_name)
+
+    def __len__(self) -> int:
+        return len(self.models)
+
+    def __getitem__(self, i: int) -> StateSpaceModel:
+        return self.models[i]
+
+    def _stack(self, name: str) -> FloatArray:
+        return np.stack([getattr(m, name) for m in self.models])
+
+    @property
+    def a(self) -> FloatArray:
+        """Stacked state matrices, shape (p, n, n)."""
+        return self._stack("a")
+
+    @property
+    def b(self) -> FloatArray:
+        """Stacked control input matrices, shape (p, n, nu)."""
+        return self._stack("b")
+
+    @property
+    def c(self) -> FloatArray:
+        """Stacked output matrices, shape (p, ny, n)."""
+        return self._stack("c")
+
+    @property
+    def d(self) -> FloatArray:
+        """Stacked feed-through matrices, shape (p, ny, nu)."""
+        return self._stack("d")
+
+    @property
+    def e(self) -> FloatArray:
+        """Stacked disturbance matrices, shape (p, n, nw)."""
+        return self._stack("e")
+
+    def subset(self, indices: Sequence[int]) -> ModelSet:
+        """The model set restricted to the given grid points (in increasing order)."""
+        idx = [int(i) for i in indices]
+        return ModelSet(self.parameter[idx], tuple(self.models[i] for i in idx), self.rigid_states,
+                        self.parameter_name)
+
+    @classmethod
+    def from_control(cls, parameter: ArrayLike, systems: Sequence[control.StateSpace], *,
+                     n_disturbances: int = 0, rigid_states: Sequence[int] = ()) -> ModelSet:
+        """Build from a sequence of :class:`control.StateSpace` (see :meth:`StateSpaceModel.from_control`)."""
+        models = tuple(StateSpaceModel.from_control(s, n_disturbances=n_disturbances) for s in systems)
+        return cls(parameter, models, tuple(rigid_states))
+
+    def to_control(self) -> list[control.StateSpace]:
+        """Each point as :class:`control.StateSpace` with inputs ``[u, w]``."""
+        return [m.to_control() for m in self.models]
+
+
+def _dims(m: StateSpaceModel) -> tuple[int, int, int, int]:
+    return (m.n_states, m.n_inputs, m.n_disturbances, m.n_outputs)
