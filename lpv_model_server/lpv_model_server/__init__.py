@@ -9,6 +9,7 @@ norms, modal alignment (Algorithm 1), adaptive grid step size determination
 Importing it never imports rclpy.
 """
 
+from .alignment import AlignmentResult, align_modes, auto_sigma
 from .errors import (
     AlignmentError,
     ConvergenceError,
@@ -20,25 +21,61 @@ from .errors import (
     ModalFormError,
     ModelFileError,
 )
+from .gridding import GridReduction, agssd, interpolate_modal, modal_difference_norm
+from .modal import ModalModel, modal_form, modal_form_set
 from .model import ModelSet, StateSpaceModel
+from .norms import modal_distances, sigma_h2_norm, sigma_hinf_norm
+from .reduction import CmcaResult, cmca, modal_costs
 from .schedule import LpvGrid, ModeDescriptor, ScheduledModel
+from .simulate import (
+    forced_response,
+    frequency_response,
+    impulse_response,
+    initial_response,
+    one_minus_cosine_gust,
+    step_response,
+    time_grid,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "__version__",
     "AlignmentError",
+    "AlignmentResult",
+    "CmcaResult",
     "ConvergenceError",
     "DimensionError",
     "EnvelopeError",
     "GridError",
+    "GridReduction",
     "InvalidValueError",
     "LpvError",
+    "LpvGrid",
     "ModalFormError",
+    "ModalModel",
+    "ModeDescriptor",
     "ModelFileError",
     "ModelSet",
-    "StateSpaceModel",
-    "LpvGrid",
-    "ModeDescriptor",
     "ScheduledModel",
+    "StateSpaceModel",
+    "__version__",
+    "agssd",
+    "align_modes",
+    "auto_sigma",
+    "cmca",
+    "forced_response",
+    "frequency_response",
+    "impulse_response",
+    "initial_response",
+    "interpolate_modal",
+    "modal_costs",
+    "modal_difference_norm",
+    "modal_distances",
+    "modal_form",
+    "modal_form_set",
+    "one_minus_cosine_gust",
+    "sigma_h2_norm",
+    "sigma_hinf_norm",
+    "step_response",
+    "time_grid",
 ]

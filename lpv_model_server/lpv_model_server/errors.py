@@ -8,14 +8,14 @@ one-line ``ERROR: ...`` message and an exit code.
 from __future__ import annotations
 
 __all__ = [
-    "LpvError",
-    "DimensionError",
-    "InvalidValueError",
-    "GridError",
-    "ModalFormError",
     "AlignmentError",
     "ConvergenceError",
+    "DimensionError",
     "EnvelopeError",
+    "GridError",
+    "InvalidValueError",
+    "LpvError",
+    "ModalFormError",
     "ModelFileError",
 ]
 

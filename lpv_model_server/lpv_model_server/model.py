@@ -13,7 +13,6 @@ eq. (16) is called ``E`` here to keep ``D`` for the feed-through) and outputs
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -24,7 +23,7 @@ from .errors import DimensionError, GridError, InvalidValueError
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import control
 
-__all__ = ["StateSpaceModel", "ModelSet", "as_matrix"]
+__all__ = ["ModelSet", "StateSpaceModel", "as_matrix"]
 
 FloatArray = NDArray[np.float64]
 
@@ -74,8 +73,19 @@ def _names(value: Sequence[str] | None, count: int, prefix: str, label: str, whe
     return names
 
 
-@dataclass(frozen=True, eq=False)
-class StateSpaceModel:
+class _Frozen:
+    """Mixin: attributes are set once in ``__init__`` and never again."""
+
+    __slots__ = ()
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable; cannot set {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable; cannot delete {name!r}")
+
+
+class StateSpaceModel(_Frozen):
     """A continuous-time LTI model ``x' = A x + B u + E w, y = C x + D u``.
 
     Parameters
@@ -90,45 +100,51 @@ class StateSpaceModel:
         Feed-through; zero when omitted.
     e : array_like, shape (n, nw), optional
         Disturbance input matrix; no disturbance (``nw = 0``) when omitted.
-    state_names, input_names, disturbance_names, output_names : sequence of str, optional
+    state_names, input_names, disturbance_names, output_names : sequence of str, optional, keyword-only
         Signal names; ``x0, x1, ...``, ``u0, ...``, ``w0, ...``, ``y0, ...`` by default.
-    where : str, optional
-        Location prefix for validation messages (not stored).
+    where : str, optional, keyword-only
+        Location prefix for validation messages (not stored), e.g. ``"grid point 3: "``.
     """
 
+    __slots__ = ("a", "b", "c", "d", "disturbance_names", "e", "input_names", "output_names", "state_names")
     a: FloatArray
     b: FloatArray
     c: FloatArray
-    d: FloatArray = field(default=None)  # type: ignore[assignment]
-    e: FloatArray = field(default=None)  # type: ignore[assignment]
-    state_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
-    input_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
-    disturbance_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
-    output_names: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
-    where: str = field(default="", repr=False, compare=False)
+    d: FloatArray
+    e: FloatArray
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    disturbance_names: tuple[str, ...]
+    output_names: tuple[str, ...]
 
-    def __post_init__(self) -> None:
-        w = self.where
-        a = as_matrix(self.a, "A", (None, None), where=w)
-        n = a.shape[0]
-        if a.shape[1] != n:
-            raise DimensionError(f"{w}matrix A has shape {a.shape} but should be square")
-        b = as_matrix(self.b, "B", (n, None), where=w)
-        c = as_matrix(self.c, "C", (None, n), where=w)
-        nu, ny = b.shape[1], c.shape[0]
-        d = as_matrix(np.zeros((ny, nu)) if self.d is None else self.d, "D", (ny, nu), where=w)
-        e = as_matrix(np.zeros((n, 0)) if self.e is None else self.e, "E", (n, None), where=w)
+    def __init__(self, a: ArrayLike, b: ArrayLike, c: ArrayLike, d: ArrayLike | None = None,
+                 e: ArrayLike | None = None, *, state_names: Sequence[str] | None = None,
+                 input_names: Sequence[str] | None = None, disturbance_names: Sequence[str] | None = None,
+                 output_names: Sequence[str] | None = None, where: str = "") -> None:
+        w = where
+        am = as_matrix(a, "A", (None, None), where=w)
+        n = am.shape[0]
+        if am.shape[1] != n:
+            raise DimensionError(f"{w}matrix A has shape {am.shape} but should be square")
+        bm = as_matrix(b, "B", (n, None), where=w)
+        cm = as_matrix(c, "C", (None, n), where=w)
+        nu, ny = bm.shape[1], cm.shape[0]
+        dm = as_matrix(np.zeros((ny, nu)) if d is None else d, "D", (ny, nu), where=w)
+        em = as_matrix(np.zeros((n, 0)) if e is None else e, "E", (n, None), where=w)
         set_ = object.__setattr__
-        set_(self, "a", a)
-        set_(self, "b", b)
-        set_(self, "c", c)
-        set_(self, "d", d)
-        set_(self, "e", e)
-        set_(self, "state_names", _names(self.state_names, n, "x", "state_names", w))
-        set_(self, "input_names", _names(self.input_names, nu, "u", "input_names", w))
-        set_(self, "disturbance_names", _names(self.disturbance_names, e.shape[1], "w", "disturbance_names", w))
-        set_(self, "output_names", _names(self.output_names, ny, "y", "output_names", w))
-        set_(self, "where", "")
+        set_(self, "a", am)
+        set_(self, "b", bm)
+        set_(self, "c", cm)
+        set_(self, "d", dm)
+        set_(self, "e", em)
+        set_(self, "state_names", _names(state_names, n, "x", "state_names", w))
+        set_(self, "input_names", _names(input_names, nu, "u", "input_names", w))
+        set_(self, "disturbance_names", _names(disturbance_names, em.shape[1], "w", "disturbance_names", w))
+        set_(self, "output_names", _names(output_names, ny, "y", "output_names", w))
+
+    def __repr__(self) -> str:
+        return (f"StateSpaceModel(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+                f"n_disturbances={self.n_disturbances}, n_outputs={self.n_outputs})")
 
     @property
     def n_states(self) -> int:
@@ -153,8 +169,8 @@ class StateSpaceModel:
     @property
     def poles(self) -> NDArray[np.complex128]:
         """Eigenvalues of ``A`` (rad/s), sorted by natural frequency."""
-        lam = np.linalg.eigvals(self.a)
-        return lam[np.lexsort((lam.imag, np.abs(lam)))]
+        lam = np.linalg.eigvals(self.a).astype(np.complex128)
+        return np.asarray(lam[np.lexsort((lam.imag, np.abs(lam)))], dtype=np.complex128)
 
     def with_arrays(self, **arrays: ArrayLike) -> StateSpaceModel:
         """Return a copy with some of ``a, b, c, d, e`` replaced (names kept when sizes allow)."""
@@ -204,16 +220,16 @@ class StateSpaceModel:
         names = list(sys.input_labels)
         d = np.asarray(sys.D)
         if n_disturbances and np.any(d[:, nu:] != 0):
-            raise InvalidValueError("the disturbance inputs have a non-zero feed-through, which this model type has not")
+            raise InvalidValueError("the disturbance inputs have a non-zero feed-through; "
+                                    "this model type has none (y = C x + D u)")
         return cls(
-            sys.A, np.asarray(sys.B)[:, :nu], sys.C, d[:, :nu], np.asarray(sys.B)[:, nu:],
+            np.asarray(sys.A), np.asarray(sys.B)[:, :nu], np.asarray(sys.C), d[:, :nu], np.asarray(sys.B)[:, nu:],
             state_names=list(sys.state_labels), input_names=names[:nu],
             disturbance_names=names[nu:], output_names=list(sys.output_labels),
         )
 
 
-@dataclass(frozen=True, eq=False)
-class ModelSet:
+class ModelSet(_Frozen):
     """LTI models gridded over one scheduling parameter (Mach), eq. (1).
 
     Parameters
@@ -229,21 +245,23 @@ class ModelSet:
         Name of the scheduling parameter, ``"mach"`` by default.
     """
 
+    __slots__ = ("models", "parameter", "parameter_name", "rigid_states")
     parameter: FloatArray
     models: tuple[StateSpaceModel, ...]
-    rigid_states: tuple[int, ...] = ()
-    parameter_name: str = "mach"
+    rigid_states: tuple[int, ...]
+    parameter_name: str
 
-    def __post_init__(self) -> None:
-        models = tuple(self.models)
-        if not models:
+    def __init__(self, parameter: ArrayLike, models: Sequence[StateSpaceModel], rigid_states: Sequence[int] = (),
+                 parameter_name: str = "mach") -> None:
+        mods = tuple(models)
+        if not mods:
             raise GridError("the model set is empty: at least one grid point is needed")
         try:
-            par = np.array(self.parameter, dtype=np.float64).reshape(-1)
+            par = np.array(parameter, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError) as exc:
             raise InvalidValueError(f"parameter values are not numeric: {exc}") from None
-        if par.size != len(models):
-            raise DimensionError(f"{par.size} parameter values but {len(models)} models")
+        if par.size != len(mods):
+            raise DimensionError(f"{par.size} parameter values but {len(mods)} models")
         if not np.all(np.isfinite(par)):
             k = int(np.argmax(~np.isfinite(par)))
             raise InvalidValueError(f"parameter value at grid point {k} is {par[k]}")
@@ -253,22 +271,31 @@ class ModelSet:
             raise GridError(
                 f"parameter values must be strictly increasing: point {k + 1} ({par[k + 1]}) "
                 f"does not exceed point {k} ({par[k]})")
-        ref = models[0]
-        for i, mdl in enumerate(models):
+        ref = mods[0]
+        for i, mdl in enumerate(mods):
             if not isinstance(mdl, StateSpaceModel):
                 raise InvalidValueError(f"grid point {i}: expected a StateSpaceModel, got {type(mdl).__name__}")
             dims, want = _dims(mdl), _dims(ref)
             if dims != want:
                 raise DimensionError(
                     f"grid point {i}: (n, nu, nw, ny) = {dims} but grid point 0 has {want}")
-        rigid = tuple(int(k) for k in self.rigid_states)
+            for attr in ("input_names", "disturbance_names", "output_names"):
+                if getattr(mdl, attr) != getattr(ref, attr):
+                    raise InvalidValueError(f"grid point {i}: {attr} differ from grid point 0's")
+        rigid = tuple(int(k) for k in rigid_states)
         n = ref.n_states
         if len(set(rigid)) != len(rigid) or any(not 0 <= k < n for k in rigid):
             raise InvalidValueError(f"rigid_states {rigid} must be distinct state indices in [0, {n})")
         par.setflags(write=False)
-        object.__setattr__(self, "parameter", par)
-        object.__setattr__(self, "models", models)
-        object.__setattr__(self, "rigid_states", rigid)
+        set_ = object.__setattr__
+        set_(self, "parameter", par)
+        set_(self, "models", mods)
+        set_(self, "rigid_states", rigid)
+        set_(self, "parameter_name", str(parameter_name))
+
+    def __repr__(self) -> str:
+        return (f"ModelSet(p={len(self)}, {self.parameter_name} {self.parameter[0]:g}..{self.parameter[-1]:g}, "
+                f"{self.models[0]!r}, rigid_states={self.rigid_states})")
 
     @classmethod
     def from_arrays(

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import DimensionError, EnvelopeError, InvalidValueError
 from .model import ModelSet, StateSpaceModel
 
-__all__ = ["LpvGrid", "ScheduledModel", "ModeDescriptor", "OutOfEnvelope"]
+__all__ = ["LpvGrid", "ModeDescriptor", "OutOfEnvelope", "ScheduledModel"]
 
 FloatArray = NDArray[np.float64]
 OutOfEnvelope = Literal["error", "clamp"]
