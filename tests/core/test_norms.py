@@ -1,0 +1,155 @@
+"""Sigma-shifted norms against independent implementations and closed forms."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+
+from lpv_model_server import (
+    ConvergenceError,
+    InvalidValueError,
+    StateSpaceModel,
+    modal_distances,
+    modal_form,
+    sigma_h2_norm,
+    sigma_hinf_norm,
+)
+
+
+def random_system(rng: np.random.Generator, n: int, *, unstable: bool = False):
+    """Seeded random real system; with ``unstable`` some eigenvalues have positive real parts."""
+    a = rng.standard_normal((n, n)) / np.sqrt(n)
+    lam = np.linalg.eigvals(a)
+    a = a - (np.max(lam.real) + 0.3) * np.eye(n)
+    if unstable:
+        a = a + 0.5 * np.eye(n)
+    b = rng.standard_normal((n, 3))
+    c = rng.standard_normal((4, n))
+    d = 0.1 * rng.standard_normal((4, 3))
+    return a, b, c, d
+
+
+@pytest.mark.parametrize("n", [2, 5, 13, 30, 60])
+@pytest.mark.parametrize("unstable", [False, True])
+def test_h2_matches_scipy_lyapunov(n: int, unstable: bool) -> None:
+    rng = np.random.default_rng(100 + n)
+    a, b, c, _ = random_system(rng, n, unstable=unstable)
+    sigma = float(np.max(np.linalg.eigvals(a).real)) + 0.7 if unstable else 0.0
+    ash = a - sigma * np.eye(n)
+    # Reference: controllability Gramian of eq. (9) by scipy's Bartels-Stewart solver.
+    p = scipy.linalg.solve_continuous_lyapunov(ash, -b @ b.T)
+    ref = np.sqrt(np.trace(c @ p @ c.T))
+    assert sigma_h2_norm(a, b, c, sigma=sigma) == pytest.approx(ref, rel=1e-9)
+    # And python-control's H2 norm of the shifted system.
+    assert sigma_h2_norm(a, b, c, sigma=sigma) == pytest.approx(control.norm(control.ss(ash, b, c, 0), 2), rel=1e-8)
+
+
+@pytest.mark.parametrize("n", [2, 6, 17, 40, 60])
+@pytest.mark.parametrize("unstable", [False, True])
+def test_hinf_matches_slycot_ab13dd(n: int, unstable: bool) -> None:
+    rng = np.random.default_rng(200 + n)
+    a, b, c, d = random_system(rng, n, unstable=unstable)
+    sigma = float(np.max(np.linalg.eigvals(a).real)) + 0.4 if unstable else 0.0
+    # Reference: slycot's ab13dd through python-control's linfnorm, on the shifted system.
+    ref, _ = control.linfnorm(control.ss(a - sigma * np.eye(n), b, c, d), tol=1e-12)
+    assert sigma_hinf_norm(a, b, c, d, sigma=sigma) == pytest.approx(ref, rel=1e-6)
+
+
+def test_plain_norms_of_unstable_system_are_infinite() -> None:
+    a = np.array([[0.5, 1.0], [0.0, -1.0]])
+    b, c = np.ones((2, 1)), np.ones((1, 2))
+    assert sigma_h2_norm(a, b, c) == np.inf
+    assert sigma_hinf_norm(a, b, c) == np.inf
+    assert np.isfinite(sigma_h2_norm(a, b, c, sigma=0.6))
+    assert np.isfinite(sigma_hinf_norm(a, b, c, sigma=0.6))
+
+
+def test_h2_with_feedthrough_is_infinite() -> None:
+    a, b, c = -np.eye(1), np.ones((1, 1)), np.ones((1, 1))
+    assert sigma_h2_norm(a, b, c, np.ones((1, 1))) == np.inf
+
+
+def test_closed_form_second_order_mode() -> None:
+    # G(s) = (s - a) / ((s - a)^2 + b^2) from the 2x2 block [[a, b], [-b, a]], B = e1, C = e1'.
+    # H2^2 = (b1^2 a0 + b0^2) / (2 a0 a1) for (b1 s + b0) / (s^2 + a1 s + a0)  (standard result,
+    # e.g. Astrom & Murray, Feedback Systems, table of H2 norms of second-order systems).
+    a_, b_ = -0.7, 9.0
+    sigma = 0.3
+    aa = np.array([[a_, b_], [-b_, a_]])
+    bb, cc = np.array([[1.0], [0.0]]), np.array([[1.0, 0.0]])
+    ae = a_ - sigma
+    a1, a0, b1, b0 = -2 * ae, ae**2 + b_**2, 1.0, -ae
+    ref = np.sqrt((b1**2 * a0 + b0**2) / (2 * a0 * a1))
+    assert sigma_h2_norm(aa, bb, cc, sigma=sigma) == pytest.approx(ref, rel=1e-12)
+
+
+def test_closed_form_resonance_peak() -> None:
+    # |G| peak of w^2 / (s^2 + 2 z w s + w^2) is 1 / (2 z sqrt(1 - z^2)) for z < 1/sqrt(2).
+    w, z = 12.0, 0.05
+    a = np.array([[0.0, 1.0], [-(w**2), -2 * z * w]])
+    b, c = np.array([[0.0], [w**2]]), np.array([[1.0, 0.0]])
+    assert sigma_hinf_norm(a, b, c) == pytest.approx(1 / (2 * z * np.sqrt(1 - z**2)), rel=1e-9)
+    # A real mode c b / (s - lam): peak |c b| / |lam - sigma| at omega = 0.
+    assert sigma_hinf_norm(-3.0 * np.eye(1), 2 * np.eye(1), 1.5 * np.eye(1), sigma=0.5) == pytest.approx(3.0 / 3.5)
+
+
+def test_norms_invariant_under_similarity_and_accept_models() -> None:
+    rng = np.random.default_rng(7)
+    a, b, c, d = random_system(rng, 9)
+    t = rng.standard_normal((9, 9)) + 3 * np.eye(9)
+    ti = np.linalg.inv(t)
+    model = StateSpaceModel(ti @ a @ t, ti @ b, c @ t, d)
+    assert sigma_hinf_norm(model, sigma=0.1) == pytest.approx(sigma_hinf_norm(a, b, c, d, sigma=0.1), rel=1e-8)
+    assert sigma_h2_norm(model.with_arrays(d=np.zeros_like(d))) == pytest.approx(sigma_h2_norm(a, b, c), rel=1e-9)
+    assert sigma_hinf_norm(control.ss(a, b, c, d)) == pytest.approx(sigma_hinf_norm(a, b, c, d), rel=1e-9)
+
+
+def test_hinf_raises_on_non_convergence() -> None:
+    rng = np.random.default_rng(3)
+    a, b, c, d = random_system(rng, 20)
+    with pytest.raises(ConvergenceError, match="did not converge"):
+        sigma_hinf_norm(a, b, c, d, max_iter=0, tol=1e-10)
+
+
+def test_bad_inputs_are_reported() -> None:
+    with pytest.raises(InvalidValueError, match="sigma"):
+        sigma_h2_norm(-np.eye(2), np.ones((2, 1)), np.ones((1, 2)), sigma=np.nan)
+    with pytest.raises(ValueError, match="shape"):
+        sigma_h2_norm(-np.eye(2), np.ones((3, 1)), np.ones((1, 2)))
+    with pytest.raises(ValueError, match="non-finite"):
+        sigma_hinf_norm(np.array([[np.inf]]), np.ones((1, 1)), np.ones((1, 1)))
+
+
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+def test_batched_modal_distances_match_python_control_loop(metric: str) -> None:
+    rng = np.random.default_rng(11)
+    a1, b1, c1, _ = random_system(rng, 8, unstable=True)
+    a2 = a1 + 0.05 * rng.standard_normal((8, 8))
+    m1 = modal_form(StateSpaceModel(a1, b1, c1))
+    m2 = modal_form(StateSpaceModel(a2, b1, c1))
+    sigma = max(float(np.max(m.eigenvalues.real)) for m in (m1, m2)) + 0.5
+    dist = modal_distances(m1, m2, metric=metric, sigma=sigma)
+    for j in range(m1.n_modes):
+        for k in range(m2.n_modes):
+            if m1.block_sizes[j] != m2.block_sizes[k]:
+                assert dist[j, k] == np.inf
+                continue
+            sj, sk = m1.block(j), m2.block(k)
+            # Error system G_j - G_k of eq. (12), shifted: built and measured by python-control.
+            aerr = scipy.linalg.block_diag(m1.model.a[sj, sj], m2.model.a[sk, sk]) - sigma * np.eye(
+                m1.block_sizes[j] + m2.block_sizes[k])
+            berr = np.vstack([m1.model.b[sj], m2.model.b[sk]])
+            cerr = np.hstack([m1.model.c[:, sj], -m2.model.c[:, sk]])
+            sys = control.ss(aerr, berr, cerr, 0)
+            ref = control.norm(sys, 2) if metric == "h2" else control.linfnorm(sys, tol=1e-12)[0]
+            assert dist[j, k] == pytest.approx(ref, rel=1e-6 if metric == "hinf" else 1e-9)
+
+
+def test_modal_distances_reject_too_small_sigma() -> None:
+    rng = np.random.default_rng(5)
+    a, b, c, _ = random_system(rng, 6, unstable=True)
+    m = modal_form(StateSpaceModel(a, b, c))
+    with pytest.raises(InvalidValueError, match="not below sigma"):
+        modal_distances(m, m, sigma=0.0)
