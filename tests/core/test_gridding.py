@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
+from lpv_model_server.gridding import interpolate_modal, modal_difference_norm
 
 from lpv_model_server import GridError, InvalidValueError, ModalModel, StateSpaceModel, agssd, align_modes
-from lpv_model_server.gridding import interpolate_modal, modal_difference_norm
 
 
 def real_mode_models(gains: list[float]) -> list[ModalModel]:
@@ -86,7 +88,7 @@ def test_optimal_is_minimal_and_meets_the_bound(smooth_set, metric: str) -> None
 
     def ok(keep: tuple[int, ...]) -> bool:
         return all(max(interpolation_errors(res.models, i, k, metric=metric, sigma=res.sigma).values(),
-                       default=0.0) <= delta for i, k in zip(keep[:-1], keep[1:], strict=True))
+                       default=0.0) <= delta for i, k in itertools.pairwise(keep))
 
     fewer = len(best.retained) - 1
     inner = range(1, 11)

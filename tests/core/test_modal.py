@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lpv_model_server.modal import block_to_complex
 
 from lpv_model_server import ModalFormError, StateSpaceModel, frequency_response, modal_form, modal_form_set
-from lpv_model_server.modal import block_to_complex
 
 
 def test_transfer_function_unchanged_and_block_structure(smooth_set) -> None:
@@ -70,7 +70,7 @@ def test_repeated_eigenvalue_is_refused_with_location() -> None:
 
 def test_defective_eigenvalue_is_refused() -> None:
     a = np.array([[-1.0, 1.0], [0.0, -1.0]])
-    with pytest.raises(ModalFormError, match="defective|repeated"):
+    with pytest.raises(ModalFormError, match=r"defective|repeated"):
         modal_form(StateSpaceModel(a, np.ones((2, 1)), np.ones((1, 2))))
 
 

@@ -32,7 +32,7 @@ def test_costs_invariant_under_permutation_of_blocks(smooth_set) -> None:
 
 
 def test_stable_only_omits_unstable_modes_and_keeps_them(smooth_set) -> None:
-    ms, eigs = smooth_set(p=10, m=6, unstable_mode=True)
+    ms, _eigs = smooth_set(p=10, m=6, unstable_mode=True)
     res = align_modes(ms)
     out = cmca(res, n_modes=3)
     unstable = np.flatnonzero(np.any(res.eigenvalues.real >= 0, axis=0))
