@@ -278,7 +278,7 @@ def _imag_axis_frequencies(ham: NDArray[Any]) -> FloatArray:
 
     Returns an array (P, 2N) with NaN where an eigenvalue is not on the axis.
     """
-    ev = np.linalg.eigvals(ham)
+    ev = np.linalg.eigvals(ham) if ham.shape[0] > 1 else scipy.linalg.eigvals(ham[0], check_finite=False)[None]
     scale = np.linalg.norm(ham, ord="fro", axis=(-2, -1))[:, None]
     on_axis = np.abs(ev.real) <= _AXIS_TOL * np.abs(ev) + 1e-12 * scale
     return np.where(on_axis, np.abs(ev.imag), np.nan)
@@ -328,18 +328,19 @@ def _initial_frequencies(poles: ComplexArray) -> FloatArray:
     return np.concatenate([np.zeros((poles.shape[0], 1)), wi, np.abs(wi - 0.5 * wr), wi + 0.5 * wr], axis=1)
 
 
-def _refine(lb: FloatArray, w0: FloatArray, f: Callable[[float, int], float], poles: ComplexArray) -> FloatArray:
-    """Local 1-D maximisation of the peak singular value near the best candidate frequency."""
-    out = lb.copy()
-    for i in range(lb.size):
-        width = float(np.max(np.abs(poles[i]))) + 1.0
-        damp = np.abs(poles[i].real)
-        half = float(np.min(damp)) if damp.size else width
-        lo, hi = max(0.0, w0[i] - 2.0 * half - 1e-9 * width), w0[i] + 2.0 * half + 1e-9 * width
-        r = scipy.optimize.minimize_scalar(lambda x, i=i: -f(x, i), bounds=(lo, hi), method="bounded",
-                                           options={"xatol": 1e-12 * max(w0[i], 1.0)})
-        out[i] = max(out[i], -float(r.fun))
-    return out
+def _refine(w0: float, half: float, f: Callable[[FloatArray], FloatArray], rounds: int = 4,
+            points: int = 33) -> float:
+    """Peak of ``f`` near ``w0`` by successive batched grid zooms over ``w0 +- 2 half`` (a lower bound)."""
+    lo, hi = max(0.0, w0 - 2.0 * half), w0 + 2.0 * half
+    best = -np.inf
+    for _ in range(rounds):
+        grid = np.linspace(lo, hi, points)
+        vals = f(grid)
+        k = int(np.argmax(vals))
+        best = max(best, float(vals[k]))
+        step = grid[1] - grid[0]
+        lo, hi = max(0.0, grid[k] - step), grid[k] + step
+    return best
 
 
 def pole_residue_hinf(poles: ComplexArray, gammas: ComplexArray, betas: ComplexArray, *, sigma: float,
@@ -427,7 +428,7 @@ def sigma_hinf_norm(a: ArrayLike | StateSpaceModel | Any, b: ArrayLike | None = 
     if n == 0 or bm.size == 0 or cm.size == 0:
         return dnorm
     ash = am - s * np.eye(n)
-    lam, v = scipy.linalg.eig(ash)
+    lam, v = scipy.linalg.eig(ash, check_finite=False)
     if np.max(lam.real) >= 0:
         return float("inf")
     diag = bool(np.linalg.cond(v) < 1e8)
@@ -437,7 +438,7 @@ def sigma_hinf_norm(a: ArrayLike | StateSpaceModel | Any, b: ArrayLike | None = 
 
     def svmax_at(omega: FloatArray) -> FloatArray:
         if diag:
-            g = np.einsum("rt,kt,ts->krs", cv, 1.0 / (1j * omega[:, None] - lam[None, :]), vib)
+            g = (cv[None, :, :] / (1j * omega[:, None, None] - lam[None, None, :])) @ vib
         else:
             g = np.stack([cm @ np.linalg.solve(1j * w * np.eye(n) - ash, bm) for w in omega])
         return np.asarray(np.linalg.norm(g + dm[None], ord=2, axis=(-2, -1)))
@@ -447,8 +448,8 @@ def sigma_hinf_norm(a: ArrayLike | StateSpaceModel | Any, b: ArrayLike | None = 
     vals = svmax_at(w0)
     lb0 = max(float(vals.max()), dnorm)
     best = float(w0[int(vals.argmax())])
-    lb = _refine(np.array([lb0]), np.array([best]), lambda x, _i: float(svmax_at(np.array([x]))[0]),
-                 lam[None, :])
+    near = int(np.argmin(np.abs(np.abs(lam.imag) - best)))
+    lb = np.array([max(lb0, _refine(best, float(abs(lam[near].real)), svmax_at))])
     if lb[0] == 0.0:
         return 0.0
     dtd = dm.T @ dm

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lpv_model_server.alignment import permute_modes
 
 from lpv_model_server import AlignmentError, InvalidValueError, align_modes, modal_form_set
+from lpv_model_server.alignment import permute_modes
 
 
 def _true_order(eigs: np.ndarray) -> np.ndarray:

@@ -6,9 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
-from lpv_model_server.gridding import interpolate_modal, modal_difference_norm
 
 from lpv_model_server import GridError, InvalidValueError, ModalModel, StateSpaceModel, agssd, align_modes
+from lpv_model_server.gridding import interpolate_modal, modal_difference_norm
 
 
 def real_mode_models(gains: list[float]) -> list[ModalModel]:

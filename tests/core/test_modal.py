@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lpv_model_server.modal import block_to_complex
 
 from lpv_model_server import ModalFormError, StateSpaceModel, frequency_response, modal_form, modal_form_set
+from lpv_model_server.modal import block_to_complex
 
 
 def test_transfer_function_unchanged_and_block_structure(smooth_set) -> None:

@@ -1,0 +1,442 @@
+"""Model-set files: ``.npz`` and MATLAB ``.mat`` (v5/v7 and v7.3) readers and writers.
+
+Variables (the same names in every format)
+------------------------------------------
+======================  =========================================================  =========
+name                    content                                                    required
+======================  =========================================================  =========
+``A``                   state matrices, a stack of ``p`` ``n x n`` matrices        yes
+``B``                   control input matrices, ``n x nu`` each                    yes
+``C``                   output matrices, ``ny x n`` each                           yes
+``D``                   feed-through, ``ny x nu`` each (zero when absent)          no
+``E``                   disturbance input matrices, ``n x nw`` each (none: absent) no
+``mach``                the ``p`` parameter values, strictly increasing            yes
+``rigid_states``        indices of the rigid-body states (see *Indexing*)          no
+``state_names`` ...     ``state_names``, ``input_names``, ``disturbance_names``,   no
+                        ``output_names``: unicode arrays (``.npz``) or cell
+                        arrays of ``char`` (``.mat``)
+``stack_axis``          ``"first"`` or ``"last"``: where the grid index is         no
+``parameter_name``      name of the scheduling parameter (``"mach"`` if absent)    no
+``index_base``          ``.mat`` only: 1 (default) or 0, the base of rigid_states  no
+======================  =========================================================  =========
+
+Stack order
+-----------
+A stack is accepted with the grid index first, ``A (p, n, n)`` (NumPy's
+natural order, the ``.npz`` default), or last, ``A (n, n, p)`` (what MATLAB's
+``ss`` arrays give: ``[A, B, C, D] = ssdata(sys)``, the ``.mat`` default).  The
+order used is, in this priority: the ``stack_axis`` argument of
+:func:`load_model_set`; the ``stack_axis`` variable in the file; the only
+order for which every stack holds ``len(mach)`` models with mutually
+consistent dimensions; and, when both orders fit (possible only if
+``n == nu == ny == p``, and ``nw`` too when ``E`` is present), the format's
+default (first for ``.npz``, last for ``.mat``).  The writers always record
+``stack_axis`` so that their files are never ambiguous.  With ``p == 1`` a 2-D
+matrix is accepted (MATLAB drops trailing singleton dimensions), and trailing
+singleton dimensions beyond the third are dropped (a ``1 x p`` ``ss`` array).
+
+Indexing
+--------
+``rigid_states`` is 0-based in ``.npz`` files and 1-based (MATLAB's
+convention) in ``.mat`` files, unless the ``.mat`` file holds
+``index_base = 0``.
+
+Every defect of a file raises :class:`~lpv_model_server.errors.ModelFileError`
+naming the file and the problem.  Loading never unpickles.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import LpvError, ModelFileError
+from ..model import ModelSet
+from .atomic import atomic_output
+from .matlab_files import MatOutput, MatValue, Unreadable, read_mat, write_mat_v5, write_mat_v73
+from .npz_container import check_readable, read_npz, write_npz
+
+__all__ = ["StackAxis", "load_model_set", "save_model_set"]
+
+StackAxis = Literal["auto", "first", "last"]
+_AXES = ("first", "last")
+_STACKS = ("A", "B", "C", "D", "E")
+_NAME_KEYS = ("state_names", "input_names", "disturbance_names", "output_names")
+VARIABLES = (*_STACKS, "mach", "rigid_states", *_NAME_KEYS, "stack_axis", "parameter_name", "index_base")
+_AXIS_TEXT = {"first": "grid index first, (p, rows, cols)", "last": "grid index last, MATLAB's (rows, cols, p)"}
+
+Raw = Mapping[str, "MatValue | Unreadable"]
+
+
+# ------------------------------------------------------------------------------------- reading
+def _npz_variables(path: str) -> dict[str, MatValue | Unreadable]:
+    out: dict[str, MatValue | Unreadable] = {}
+    for key, arr in read_npz(path, kind="an .npz model-set archive").items():
+        if arr.dtype.kind == "U":
+            out[key] = [str(s) for s in arr.reshape(-1)]
+        elif arr.dtype.kind == "S":
+            try:
+                out[key] = [bytes(s).decode("utf-8") for s in arr.reshape(-1)]
+            except UnicodeDecodeError:
+                out[key] = Unreadable("holds bytes that are not UTF-8 text")
+        else:
+            out[key] = arr
+    return out
+
+
+def _numeric(path: str, raw: Raw, key: str) -> NDArray[np.float64] | None:
+    value = raw.get(key)
+    if value is None:
+        return None
+    if isinstance(value, Unreadable):
+        raise ModelFileError(path, f"variable {key!r} {value.reason}")
+    if isinstance(value, list):
+        raise ModelFileError(path, f"variable {key!r} is text but should be a numeric array")
+    if value.dtype.kind == "c":
+        raise ModelFileError(path, f"variable {key!r} is complex; only real arrays are allowed")
+    if value.dtype.kind not in "fiu":
+        raise ModelFileError(path, f"variable {key!r} has type {value.dtype} but should be a real numeric array")
+    return np.asarray(value, dtype=np.float64)
+
+
+def _text(path: str, raw: Raw, key: str) -> list[str] | None:
+    value = raw.get(key)
+    if value is None:
+        return None
+    if isinstance(value, Unreadable):
+        raise ModelFileError(path, f"variable {key!r} {value.reason}")
+    if not isinstance(value, list):
+        raise ModelFileError(path, f"variable {key!r} is numeric ({value.dtype}, shape {value.shape}) "
+                                   "but should be text (a unicode array or a cell array of char)")
+    return value
+
+
+def _single_text(path: str, raw: Raw, key: str) -> str | None:
+    value = _text(path, raw, key)
+    if value is None:
+        return None
+    if len(value) != 1:
+        raise ModelFileError(path, f"variable {key!r} should be one string but holds {len(value)}")
+    return value[0]
+
+
+def _vector(path: str, key: str, arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    if sum(1 for s in arr.shape if s != 1) > 1:
+        raise ModelFileError(path, f"variable {key!r} has shape {arr.shape} but should be a vector")
+    return arr.reshape(-1)
+
+
+def _parameter(path: str, raw: Raw) -> NDArray[np.float64]:
+    arr = _numeric(path, raw, "mach")
+    if arr is None:
+        raise ModelFileError(path, "missing required variable 'mach' (the parameter value of every model)")
+    mach = _vector(path, "mach", arr)
+    if mach.size == 0:
+        raise ModelFileError(path, "variable 'mach' is empty: at least one grid point is needed")
+    bad = np.flatnonzero(~np.isfinite(mach))
+    if bad.size:
+        k = int(bad[0])
+        raise ModelFileError(path, f"variable 'mach' has a non-finite value {mach[k]} at grid point {k}")
+    steps = np.diff(mach)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0))
+        raise ModelFileError(path, f"variable 'mach' is not strictly increasing: grid point {k + 1} "
+                                   f"({float(mach[k + 1])!r}) does not exceed grid point {k} ({float(mach[k])!r})")
+    return mach
+
+
+def _as_stack(path: str, key: str, arr: NDArray[np.float64], p: int) -> tuple[NDArray[np.float64], bool]:
+    """Bring an array to 3-D; the flag tells that it is (1, rows, cols) whatever the stack order."""
+    if arr.ndim > 3:
+        rest = arr.shape[2:]
+        if sum(1 for s in rest if s != 1) > 1:
+            raise ModelFileError(path, f"variable {key!r} has shape {arr.shape}: {arr.ndim} dimensions, but a "
+                                       "stack of matrices has 3")
+        arr = arr.reshape(arr.shape[0], arr.shape[1], int(np.prod(rest)))
+    if arr.ndim == 2:
+        if p != 1:
+            raise ModelFileError(path, f"variable {key!r} has shape {arr.shape}: a single matrix, but 'mach' "
+                                       f"has {p} values; expected a 3-D stack (p, rows, cols) or (rows, cols, p)")
+        return arr[np.newaxis], True  # one model, already (1, rows, cols) in either order
+    if arr.ndim != 3:
+        raise ModelFileError(path, f"variable {key!r} has shape {arr.shape}: {arr.ndim} dimension(s), but a "
+                                   "stack of matrices has 3")
+    return arr, False
+
+
+def _canonical(arr: NDArray[np.float64], axis: str, fixed: bool) -> NDArray[np.float64]:
+    """The stack in (p, rows, cols) order; ``fixed`` marks an array that is so already (a 2-D matrix)."""
+    return arr if fixed or axis == "first" else np.moveaxis(arr, 2, 0)
+
+
+def _problem(stacks: Mapping[str, NDArray[np.float64]], fixed: set[str], p: int, axis: str) -> str | None:
+    """First inconsistency of the stacks read in stack order ``axis``, or None."""
+    c = {k: _canonical(v, axis, k in fixed) for k, v in stacks.items()}
+    for key, arr in c.items():
+        if arr.shape[0] != p:
+            return f"{key} holds {arr.shape[0]} models but 'mach' has {p} values"
+    n = c["A"].shape[1]
+    if c["A"].shape[2] != n:
+        return f"A holds {c['A'].shape[1]} x {c['A'].shape[2]} matrices, which are not square"
+    if n == 0:
+        return "A holds empty (0 x 0) matrices"
+    nu, ny = c["B"].shape[2], c["C"].shape[1]
+    if c["B"].shape[1] != n:
+        return f"B has {c['B'].shape[1]} rows but A has n = {n} states"
+    if c["C"].shape[2] != n:
+        return f"C has {c['C'].shape[2]} columns but A has n = {n} states"
+    if "D" in c and c["D"].shape[1:] != (ny, nu):
+        return f"D holds {c['D'].shape[1]} x {c['D'].shape[2]} matrices but should be ny x nu = {ny} x {nu}"
+    if "E" in c and c["E"].shape[1] != n:
+        return f"E has {c['E'].shape[1]} rows but A has n = {n} states"
+    return None
+
+
+def _shapes(stacks: Mapping[str, NDArray[np.float64]]) -> str:
+    return ", ".join(f"{k} {v.shape}" for k, v in stacks.items())
+
+
+def _choose_axis(path: str, stacks: Mapping[str, NDArray[np.float64]], fixed: set[str], p: int,
+                 requested: str | None, default: str) -> str:
+    if requested is not None:
+        problem = _problem(stacks, fixed, p, requested)
+        if problem is not None:
+            raise ModelFileError(path, f"{problem} (reading stacks with the {_AXIS_TEXT[requested]}; "
+                                       f"shapes: {_shapes(stacks)})")
+        return requested
+    problems = {ax: _problem(stacks, fixed, p, ax) for ax in _AXES}
+    fits = [ax for ax in _AXES if problems[ax] is None]
+    if len(fits) == 1:
+        return fits[0]
+    if fits:
+        return default
+    def plausibility(ax: str) -> tuple[bool, bool, bool]:  # report the order the file most likely uses
+        c = _canonical(stacks["A"], ax, "A" in fixed)
+        return c.shape[1] == c.shape[2], c.shape[0] == p, ax == default
+
+    axis = max(_AXES, key=plausibility)
+    raise ModelFileError(path, f"{problems[axis]} (reading stacks with the {_AXIS_TEXT[axis]}; the other order "
+                               f"does not fit either; shapes: {_shapes(stacks)})")
+
+
+def _check_finite(path: str, key: str, arr: NDArray[np.float64], mach: NDArray[np.float64], pname: str) -> None:
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        k, r, c = (int(v) for v in bad[0])
+        raise ModelFileError(path, f"{key} at grid point {k} ({pname} = {float(mach[k])!r}) has a non-finite entry "
+                                   f"{arr[k, r, c]} at row {r}, column {c} (0-based); {len(bad)} such entries")
+
+
+def _rigid(path: str, raw: Raw, n: int, base: int) -> tuple[int, ...]:
+    arr = _numeric(path, raw, "rigid_states")
+    if arr is None or arr.size == 0:
+        return ()
+    vals = _vector(path, "rigid_states", arr)
+    if not np.all(np.isfinite(vals)) or np.any(vals != np.round(vals)):
+        raise ModelFileError(path, f"variable 'rigid_states' holds non-integer values {vals.tolist()}")
+    idx = [int(v) for v in vals]
+    label = "1-based, MATLAB's convention in .mat files" if base == 1 else "0-based"
+    for v in idx:
+        if not base <= v < n + base:
+            raise ModelFileError(path, f"variable 'rigid_states' holds {v}, outside {base}..{n - 1 + base} "
+                                       f"({label}; the model has n = {n} states)")
+    if len(set(idx)) != len(idx):
+        raise ModelFileError(path, f"variable 'rigid_states' repeats an index: {idx}")
+    return tuple(v - base for v in idx)
+
+
+def _index_base(path: str, raw: Raw, default: int) -> int:
+    arr = _numeric(path, raw, "index_base")
+    if arr is None:
+        return default
+    if arr.size != 1 or float(arr.reshape(-1)[0]) not in (0.0, 1.0):
+        raise ModelFileError(path, f"variable 'index_base' should be 0 or 1, found {arr.reshape(-1).tolist()}")
+    return int(arr.reshape(-1)[0])
+
+
+def _assemble(path: str, raw: Raw, stack_axis: StackAxis, default_axis: str, default_base: int) -> ModelSet:
+    mach = _parameter(path, raw)
+    p = mach.size
+    pname = _single_text(path, raw, "parameter_name") or "mach"
+    stacks: dict[str, NDArray[np.float64]] = {}
+    fixed: set[str] = set()
+    for key in _STACKS:
+        arr = _numeric(path, raw, key)
+        if arr is None:
+            if key in ("A", "B", "C"):
+                raise ModelFileError(path, f"missing required variable {key!r}")
+            continue
+        if key == "E" and arr.size == 0:
+            continue  # no disturbance inputs
+        stacks[key], is_fixed = _as_stack(path, key, arr, p)
+        if is_fixed:
+            fixed.add(key)
+    requested: str | None = None if stack_axis == "auto" else stack_axis
+    if requested is not None and requested not in _AXES:
+        raise ValueError(f"stack_axis={stack_axis!r}; expected 'auto', 'first' or 'last'")
+    if requested is None:
+        in_file = _single_text(path, raw, "stack_axis")
+        if in_file is not None and in_file not in _AXES:
+            raise ModelFileError(path, f"variable 'stack_axis' is {in_file!r} but should be 'first' or 'last'")
+        requested = in_file
+    axis = _choose_axis(path, stacks, fixed, p, requested, default_axis)
+    canon = {k: np.ascontiguousarray(_canonical(v, axis, k in fixed)) for k, v in stacks.items()}
+    for key, arr in canon.items():
+        _check_finite(path, key, arr, mach, pname)
+    n, nu, ny = canon["A"].shape[1], canon["B"].shape[2], canon["C"].shape[1]
+    nw = canon["E"].shape[2] if "E" in canon else 0
+    names: dict[str, list[str] | None] = {}
+    for key, count, what in zip(_NAME_KEYS, (n, nu, nw, ny),
+                                ("states", "control inputs", "disturbance inputs", "outputs"), strict=True):
+        value = _text(path, raw, key)
+        if value is not None and len(value) != count:
+            if not (count == 0 and value == [""]):
+                raise ModelFileError(path, f"variable {key!r} has {len(value)} names but the models have "
+                                           f"{count} {what}")
+            value = []
+        names[key] = value
+    rigid = _rigid(path, raw, n, _index_base(path, raw, default_base))
+    try:
+        return ModelSet.from_arrays(mach, canon["A"], canon["B"], canon["C"], canon.get("D"), canon.get("E"),
+                                    rigid_states=rigid, parameter_name=pname, **names)
+    except LpvError as exc:
+        raise ModelFileError(path, f"inconsistent model set: {exc}") from None
+
+
+def load_model_set(path: str | os.PathLike[str], *, stack_axis: StackAxis = "auto") -> ModelSet:
+    """Load a model set from an ``.npz`` or ``.mat`` (v5/v7 or v7.3) file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file; the suffix (``.npz`` or ``.mat``) selects the format, and a
+        ``.mat`` file's header tells v5/v7 from v7.3 (HDF5).
+    stack_axis : {"auto", "first", "last"}, keyword-only
+        Where the grid index is in the stacked arrays; ``"auto"`` (default)
+        applies the rules of the module documentation.
+
+    Returns
+    -------
+    ModelSet
+
+    Raises
+    ------
+    ModelFileError
+        If the file is missing, of an unknown type, not an archive/MAT-file,
+        truncated or corrupt, lacks a required variable, has arrays of wrong
+        dimensions, stacks whose model counts disagree with ``mach``, non-finite
+        values (the message names the array and grid point), a ``mach`` that
+        is not strictly increasing, object arrays, or bad names/indices.
+    ValueError
+        If ``stack_axis`` is not one of the allowed values.
+    """
+    name = os.fspath(path)
+    suffix = os.path.splitext(name)[1].lower()
+    if suffix not in (".npz", ".mat"):
+        check_readable(name)
+        raise ModelFileError(name, f"unsupported model-set file type {suffix or '(no suffix)'!r}: "
+                                   "expected .npz or .mat")
+    if suffix == ".npz":
+        return _assemble(name, _npz_variables(name), stack_axis, "first", 0)
+    return _assemble(name, read_mat(name, VARIABLES), stack_axis, "last", 1)
+
+
+# ------------------------------------------------------------------------------------- writing
+def _variables(model_set: ModelSet, axis: str, matlab: bool) -> dict[str, MatOutput]:
+    m0 = model_set[0]
+    out: dict[str, MatOutput] = {}
+    stacks = {"A": model_set.a, "B": model_set.b, "C": model_set.c, "D": model_set.d}
+    if m0.n_disturbances:
+        stacks["E"] = model_set.e
+    for key, arr in stacks.items():
+        out[key] = np.ascontiguousarray(np.moveaxis(arr, 0, 2) if axis == "last" else arr)
+    out["mach"] = model_set.parameter.reshape(1, -1) if matlab else model_set.parameter.copy()
+    names = {"state_names": m0.state_names, "input_names": m0.input_names,
+             "disturbance_names": m0.disturbance_names, "output_names": m0.output_names}
+    for key, value in names.items():
+        if value:
+            out[key] = list(value)
+    if model_set.rigid_states:
+        rigid = np.array(model_set.rigid_states, dtype=np.int64)
+        out["rigid_states"] = (rigid + 1).astype(np.float64).reshape(1, -1) if matlab else rigid
+    out["stack_axis"] = axis
+    out["parameter_name"] = model_set.parameter_name
+    return out
+
+
+def _npz_arrays(variables: Mapping[str, MatOutput]) -> dict[str, NDArray[Any]]:
+    out: dict[str, NDArray[Any]] = {}
+    for key, value in variables.items():
+        if isinstance(value, str):
+            out[key] = np.array(value, dtype=np.str_)
+        elif isinstance(value, list):
+            out[key] = np.array(value, dtype=np.str_)
+        else:
+            out[key] = value
+    return out
+
+
+def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
+                   stack_axis: Literal["first", "last"] | None = None,
+                   mat_version: Literal["5", "7.3"] = "5") -> None:
+    """Write a model set as ``.npz`` or MATLAB ``.mat`` (chosen by the suffix), atomically.
+
+    Parameters
+    ----------
+    model_set : ModelSet
+        The models.
+    path : str or path-like
+        Destination ending in ``.npz`` or ``.mat``.  Written under a
+        temporary name and renamed, so a failed write leaves no partial file.
+    stack_axis : {"first", "last"}, optional
+        Stack order; default ``"first"`` ``(p, rows, cols)`` for ``.npz``,
+        ``"last"`` ``(rows, cols, p)`` (MATLAB's) for ``.mat``.  Always recorded
+        in the file as the ``stack_axis`` variable.
+    mat_version : {"5", "7.3"}, keyword-only
+        MAT-file version for ``.mat``: v5 (readable by MATLAB, Octave and
+        scipy) or v7.3 (HDF5).
+
+    Notes
+    -----
+    All arrays are written as float64, bit for bit; ``E`` and
+    ``disturbance_names`` only when ``nw > 0``.  In ``.mat`` files
+    ``rigid_states`` is 1-based and ``mach`` a row vector.
+
+    Raises
+    ------
+    ModelFileError
+        If the suffix is unsupported or the file cannot be written.
+    ValueError
+        For an invalid ``stack_axis`` or ``mat_version``.
+    """
+    if not isinstance(model_set, ModelSet):
+        raise TypeError(f"expected a ModelSet, got {type(model_set).__name__}")
+    name = os.fspath(path)
+    suffix = os.path.splitext(name)[1].lower()
+    if suffix not in (".npz", ".mat"):
+        raise ModelFileError(name, f"unsupported model-set file type {suffix or '(no suffix)'!r}: "
+                                   "expected .npz or .mat")
+    axis = stack_axis or ("first" if suffix == ".npz" else "last")
+    if axis not in _AXES:
+        raise ValueError(f"stack_axis={stack_axis!r}; expected 'first' or 'last'")
+    if mat_version not in ("5", "7.3"):
+        raise ValueError(f"mat_version={mat_version!r}; expected '5' or '7.3'")
+    variables = _variables(model_set, axis, matlab=suffix == ".mat")
+    try:
+        with atomic_output(name) as tmp:
+            if suffix == ".npz":
+                with open(tmp, "wb") as fh:
+                    write_npz(fh, _npz_arrays(variables))
+            elif mat_version == "5":
+                with open(tmp, "wb") as fh:
+                    write_mat_v5(fh, variables)
+            else:
+                write_mat_v73(tmp, variables)
+    except ModelFileError:
+        raise
+    except OSError as exc:
+        raise ModelFileError(name, f"cannot write: {exc}") from None

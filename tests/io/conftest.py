@@ -1,0 +1,48 @@
+"""Shared fixtures for the io tests: seeded random model sets and grids."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from lpv_model_server import LpvGrid, ModeDescriptor, ModelSet
+
+MakeSet = Callable[..., ModelSet]
+
+
+def random_model_set(rng: np.random.Generator, p: int = 5, n: int = 4, nu: int = 2, nw: int = 1, ny: int = 3,
+                     rigid: tuple[int, ...] = (0, 1)) -> ModelSet:
+    """A model set with distinct, non-trivial values in every entry."""
+    return ModelSet.from_arrays(
+        np.sort(rng.uniform(0.5, 0.9, p)) + np.arange(p) * 1e-3,
+        rng.normal(size=(p, n, n)), rng.normal(size=(p, n, nu)), rng.normal(size=(p, ny, n)),
+        rng.normal(size=(p, ny, nu)), rng.normal(size=(p, n, nw)) if nw else None,
+        rigid_states=rigid,
+        state_names=[f"state {k}" for k in range(n)], input_names=[f"inp_{k}" for k in range(nu)],
+        disturbance_names=[f"gust{k}" for k in range(nw)], output_names=[f"tip é{k}" for k in range(ny)],
+    )
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20170601)
+
+
+@pytest.fixture
+def make_set(rng: np.random.Generator) -> MakeSet:
+    def make(**kw: object) -> ModelSet:
+        return random_model_set(rng, **kw)  # type: ignore[arg-type]
+    return make
+
+
+@pytest.fixture
+def grid(rng: np.random.Generator) -> LpvGrid:
+    ms = random_model_set(rng, p=4, n=6, nu=2, nw=1, ny=3, rigid=(0, 1))
+    modes = (ModeDescriptor("rigid", -1, 2, True), ModeDescriptor("mode 0", 0, 2), ModeDescriptor("mode 3", 3, 1),
+             ModeDescriptor("mode 5", 5, 1))
+    prov = {"source_hash": "ab" * 32, "norm": "h2", "delta": 0.05, "sigma": 1.5,
+            "strategies": {"alignment": "assignment", "criterion": "agssd"}, "retained_points": [0, 3, 9, 17],
+            "retained_modes": [0, 3, 5], "tool_version": "0.1.0"}
+    return LpvGrid(ms, modes, prov)
