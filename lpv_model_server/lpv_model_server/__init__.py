@@ -9,6 +9,7 @@ norms, modal alignment (Algorithm 1), adaptive grid step size determination
 Importing it never imports rclpy.
 """
 
+from ._version import __version__
 from .alignment import AlignmentResult, align_modes, auto_sigma
 from .errors import (
     AlignmentError,
@@ -36,8 +37,6 @@ from .simulate import (
     step_response,
     time_grid,
 )
-
-__version__ = "0.1.0"
 
 __all__ = [
     "AlignmentError",
