@@ -111,6 +111,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         "sigma_auto": bool(aligned.sigma_auto),
         "strategy": strategy,
         "cmca_variant": variant,
+        "cmca_n_modes": n_modes,
+        "cmca_energy": energy,
         "retained_points": list(red.retained),
         "retained_modes": list(costs.retained),
         "n_modes_full": aligned.n_modes,

@@ -1,0 +1,77 @@
+"""What every command-line tool shares: error mapping, exit codes, progress output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import LpvError
+from ..io.atomic import atomic_output
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "EXIT_USAGE", "Progress", "run_tool", "write_json"]
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 1
+EXIT_USAGE = 2
+
+
+class Progress:
+    """Progress bars on stderr (tqdm), silent with ``quiet``."""
+
+    def __init__(self, *, quiet: bool) -> None:
+        self.quiet = quiet
+        self._bar: Any = None
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        from tqdm import tqdm
+
+        if self._bar is None or self._bar.total != total:
+            self.close()
+            self._bar = tqdm(total=total, file=sys.stderr, leave=False, dynamic_ncols=True)
+        self._bar.set_description(stage)
+        self._bar.n = done
+        self._bar.refresh()
+        if done >= total:
+            self.close()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+    def note(self, text: str) -> None:
+        """One line of information on stderr."""
+        if not self.quiet:
+            print(text, file=sys.stderr)
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """Write JSON atomically (never a partial file under the final name)."""
+    with atomic_output(str(path)) as tmp:
+        Path(tmp).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+
+
+def run_tool(parser: argparse.ArgumentParser, argv: Sequence[str] | None,
+             handlers: Mapping[str, Callable[[argparse.Namespace], int]]) -> int:
+    """Parse, dispatch to the verb's handler, map library errors to ``ERROR: ...`` and exit code 1."""
+    args = parser.parse_args(argv)
+    if getattr(args, "verb", None) is None:
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return handlers[args.verb](args)
+    except (LpvError, OSError, ValueError) as exc:
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        print(f"ERROR: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("ERROR: interrupted", file=sys.stderr)
+        return 130

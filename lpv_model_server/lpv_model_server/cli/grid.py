@@ -1,0 +1,286 @@
+"""``lpv-grid``: generate model sets, build reduced aligned grids, sweep, inspect, report, flutter.
+
+Exit codes: 0 success, 1 bad input (one ``ERROR: ...`` line on stderr, a
+traceback only with ``--debug``), 2 usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import InvalidValueError
+from .common import EXIT_OK, Progress, run_tool, write_json
+
+__all__ = ["build_parser", "main"]
+
+
+def _positive(text: str) -> float:
+    try:
+        val = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (np.isfinite(val) and val > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number")
+    return val
+
+
+def _fraction(text: str) -> float:
+    val = _positive(text)
+    if val > 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must lie in (0, 1]")
+    return val
+
+
+def _count(text: str) -> int:
+    try:
+        val = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if val < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return val
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``lpv-grid`` (all verbs)."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true", help="no progress output")
+    common.add_argument("--debug", action="store_true", help="show a traceback on errors")
+    parser = argparse.ArgumentParser(
+        prog="lpv-grid", description="LPV modelling of flexible-wing aircraft: modal alignment, adaptive "
+        "gridding (AGSSD) and composite modal cost analysis (Al-Jiboory et al. 2017).")
+    parser.add_argument("--version", action="version", version=f"lpv-grid {__version__}")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+
+    gen = sub.add_parser("generate", parents=[common], help="generate a physics-based model set",
+                         description="Generate the model set of a wing preset or YAML file over its Mach list.")
+    gen.add_argument("--preset", default="gtm-like", help="preset name (gtm-like, goland) or a wing YAML file")
+    gen.add_argument("-o", "--output", required=True, help="model-set file to write (.npz, .mat)")
+    gen.add_argument("--mat-version", choices=["5", "7.3"], default="5", help="MATLAB file version for .mat")
+
+    b = sub.add_parser("build", parents=[common], help="build a reduced, aligned grid file",
+                       description="Modal form, alignment (eq. 12), grid reduction (Algorithm 2 or better), "
+                       "CMCA (eq. 16-22); writes the grid file and optionally a JSON summary.")
+    b.add_argument("models", help="model-set file (.npz, .mat)")
+    b.add_argument("--norm", choices=["h2", "hinf"], default="h2", help="sigma-shifted norm (default h2)")
+    b.add_argument("--delta", type=_positive, required=True, help="error bound of the grid reduction")
+    b.add_argument("--criterion", choices=["agssd", "interpolation", "optimal"], default="interpolation",
+                   help="grid-reduction criterion (default interpolation)")
+    sel = b.add_mutually_exclusive_group(required=True)
+    sel.add_argument("--modes", type=_count, help="number of aeroelastic modes to retain")
+    sel.add_argument("--energy", type=_fraction, help="cumulative modal-cost fraction to retain")
+    b.add_argument("--sigma", type=float, default=None, help="shift (rad/s); automatic by default")
+    b.add_argument("--strategy", choices=["assignment", "greedy"], default="assignment")
+    b.add_argument("--cmca-variant", choices=["sigma", "stable"], default="sigma")
+    b.add_argument("-o", "--output", required=True, help="grid file to write (.npz)")
+    b.add_argument("--json", help="JSON summary to write")
+
+    sw = sub.add_parser("sweep", parents=[common], help="retained points vs error bound (Fig. 6)",
+                        description="Number of retained grid points as a function of delta.")
+    sw.add_argument("models", help="model-set file")
+    sw.add_argument("--norm", choices=["h2", "hinf"], default="h2")
+    sw.add_argument("--criterion", choices=["agssd", "interpolation", "optimal"], default="agssd")
+    sw.add_argument("--deltas", type=_positive, nargs="+", help="error bounds (default: 12 log-spaced values)")
+    sw.add_argument("--json", help="write the table as JSON here (else printed)")
+
+    fl = sub.add_parser("flutter", parents=[common], help="p-k flutter analysis of a wing",
+                        description="Flutter speed, frequency and mode by the p-k method with Theodorsen's function.")
+    fl.add_argument("--preset", default="goland", help="preset name or wing YAML file")
+    fl.add_argument("--density", type=_positive, default=None, help="air density (kg/m^3); default from altitude")
+    fl.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+    ins = sub.add_parser("inspect", parents=[common], help="describe a grid file",
+                         description="Verify a grid file (schema, checksum) and print what it holds.")
+    ins.add_argument("grid", help="grid file")
+    ins.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+    rep = sub.add_parser("report", parents=[common], help="write the report with figures",
+                         description="Re-run the pipeline recorded in a grid file's provenance on its model set "
+                         "and write PNG figures, CSV tables and index.html.")
+    rep.add_argument("models", help="model-set file the grid was built from")
+    rep.add_argument("grid", help="grid file")
+    rep.add_argument("-o", "--output", required=True, help="report folder")
+    return parser
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from ..io import save_model_set
+    from ..physics import generate_model_set, load_wing
+
+    prog = Progress(quiet=args.quiet)
+    cfg = load_wing(args.preset)
+    ms = generate_model_set(cfg)
+    save_model_set(ms, args.output, mat_version=args.mat_version)
+    prog.note(f"wrote {args.output}: {len(ms)} models, {ms[0].n_states} states, "
+              f"{ms.parameter_name} {ms.parameter[0]:g}..{ms.parameter[-1]:g}")
+    return EXIT_OK
+
+
+def _build(args: argparse.Namespace) -> int:
+    from ..io import load_model_set, model_set_hash, save_grid
+    from ..pipeline import build_grid, summary
+
+    prog = Progress(quiet=args.quiet)
+    ms = load_model_set(args.models)
+    result = build_grid(ms, norm=args.norm, delta=args.delta, criterion=args.criterion, n_modes=args.modes,
+                        energy=args.energy, sigma=args.sigma, strategy=args.strategy, variant=args.cmca_variant,
+                        source_hash=model_set_hash(ms), progress=prog)
+    gid = save_grid(result.grid, args.output)
+    if args.json:
+        write_json(args.json, summary(result, grid_id=gid))
+    red = result.reduction
+    prog.note(f"wrote {args.output} (grid id {gid[:12]}): {len(red.retained)} of {len(ms)} points, "
+              f"{len(result.cmca.retained)} of {result.alignment.n_modes} modes, "
+              f"{result.models[0].n_states} -> {result.grid.models[0].n_states} states, "
+              f"sigma {result.alignment.sigma:g}")
+    return EXIT_OK
+
+
+def _default_deltas(result_errors: Sequence[float]) -> np.ndarray:
+    vals = np.array([e for e in result_errors if np.isfinite(e) and e > 0])
+    if vals.size == 0:
+        return np.logspace(-3, 3, 12)
+    return np.logspace(np.log10(vals.min()) - 0.3, np.log10(vals.max()) + 0.3, 12)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from ..alignment import align_modes
+    from ..gridding import agssd
+    from ..io import load_model_set
+
+    prog = Progress(quiet=args.quiet)
+    ms = load_model_set(args.models)
+    aligned = align_modes(ms, metric=args.norm)
+    if args.deltas:
+        deltas = np.array(sorted(args.deltas))
+    else:
+        probe = agssd(aligned, delta=1e300, metric=args.norm, criterion="interpolation")
+        pairs = agssd(aligned, delta=1e-300, metric=args.norm, criterion="agssd")
+        deltas = _default_deltas([*probe.dropped_errors.values(), *pairs.evaluated.values()])
+    rows = []
+    for k, d in enumerate(deltas):
+        red = agssd(aligned, delta=float(d), metric=args.norm, criterion=args.criterion)
+        rows.append({"delta": float(d), "retained": len(red.retained), "points": list(red.retained)})
+        prog(f"delta {d:.3g}", k + 1, len(deltas))
+    table = {"norm": args.norm, "criterion": args.criterion, "sigma": aligned.sigma, "rows": rows}
+    if args.json:
+        write_json(args.json, table)
+    else:
+        print(f"{'delta':>12}  retained")
+        for r in rows:
+            print(f"{r['delta']:12.5g}  {r['retained']:8d}")
+    return EXIT_OK
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, complex):
+        return [value.real, value.imag]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def _flutter(args: argparse.Namespace) -> int:
+    from ..physics import flutter_analysis, load_wing
+
+    cfg = load_wing(args.preset)
+    res = flutter_analysis(cfg, density=args.density)
+    data = _plain(res)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        for key in ("speed", "frequency", "mach", "mode", "density"):
+            hits = {k: v for k, v in data.items() if k.startswith(key) and not isinstance(v, list)}
+            for k, v in hits.items():
+                print(f"{k}: {v}")
+    return EXIT_OK
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from ..io import grid_id, load_grid
+
+    grid = load_grid(args.grid)
+    first = grid.models[0]
+    info = {
+        "file": str(args.grid),
+        "grid_id": grid_id(grid),
+        "parameter_name": grid.models.parameter_name,
+        "retained_points": grid.parameter.tolist(),
+        "n_states": first.n_states,
+        "inputs": list(first.input_names),
+        "disturbances": list(first.disturbance_names),
+        "outputs": list(first.output_names),
+        "modes": [dataclasses.asdict(m) for m in grid.modes],
+        "provenance": grid.provenance,
+        "poles": [[[float(z.real), float(z.imag)] for z in m.poles if z.imag >= 0] for m in grid.models.models],
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return EXIT_OK
+    print(f"grid file {args.grid}  (id {info['grid_id']})")
+    print(f"  {grid.models.parameter_name}: {', '.join(f'{v:g}' for v in grid.parameter)}")
+    print(f"  states {first.n_states}, inputs {list(first.input_names)}, disturbances {list(first.disturbance_names)}, "
+          f"outputs {first.n_outputs}")
+    print("  modes: " + ", ".join(f"{m.name} ({m.size})" for m in grid.modes))
+    prov = grid.provenance
+    for key in ("norm", "delta", "criterion", "sigma", "strategy", "source_hash", "tool_version"):
+        if key in prov:
+            print(f"  {key}: {prov[key]}")
+    return EXIT_OK
+
+
+def _report(args: argparse.Namespace) -> int:
+    from ..io import load_grid, load_model_set, model_set_hash
+    from ..pipeline import build_grid
+    from ..report import write_report
+
+    prog = Progress(quiet=args.quiet)
+    ms = load_model_set(args.models)
+    grid = load_grid(args.grid)
+    prov = grid.provenance
+    src = model_set_hash(ms)
+    if prov.get("source_hash") not in (None, src):
+        raise InvalidValueError(f"{args.grid} was built from another model set (source hash "
+                                f"{str(prov.get('source_hash'))[:12]}..., {args.models} has {src[:12]}...)")
+    result = build_grid(ms, norm=prov["norm"], delta=prov["delta"], criterion=prov["criterion"],
+                        n_modes=prov.get("cmca_n_modes"), energy=prov.get("cmca_energy"),
+                        sigma=None if prov.get("sigma_auto", True) else prov["sigma"],
+                        strategy=prov["strategy"], variant=prov.get("cmca_variant", "sigma"), source_hash=src,
+                        progress=prog)
+    if list(result.cmca.retained) != list(prov["retained_modes"]) or \
+            list(result.reduction.retained) != list(prov["retained_points"]):
+        raise InvalidValueError(f"re-running the pipeline recorded in {args.grid} does not reproduce its retained "
+                                "points and modes")
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    files = write_report(result, out, progress=prog)
+    prog.note(f"wrote {len(files)} files to {out} (open {out / 'index.html'})")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``lpv-grid``."""
+    handlers = {"generate": _generate, "build": _build, "sweep": _sweep, "flutter": _flutter,
+                "inspect": _inspect, "report": _report}
+    return run_tool(build_parser(), argv, handlers)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""``lpv-grid`` end to end on real files: exit codes, JSON summary consistent with the library."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lpv_model_server.cli.grid import main
+from lpv_model_server.io import grid_id, load_grid, save_model_set
+from lpv_model_server.pipeline import build_grid
+
+
+@pytest.fixture
+def models_file(tmp_path: Path, smooth_set) -> Path:
+    ms, _ = smooth_set(p=10, m=5, unstable_mode=True)
+    path = tmp_path / "models.npz"
+    save_model_set(ms, path)
+    return path
+
+
+def test_build_writes_grid_and_consistent_summary(tmp_path: Path, models_file: Path, smooth_set, capsys) -> None:
+    out, js = tmp_path / "grid.npz", tmp_path / "summary.json"
+    code = main(["build", str(models_file), "--norm", "h2", "--delta", "0.5", "--criterion", "optimal",
+                 "--modes", "3", "-o", str(out), "--json", str(js), "--quiet"])
+    assert code == 0
+    summary = json.loads(js.read_text())
+    ms, _ = smooth_set(p=10, m=5, unstable_mode=True)
+    ref = build_grid(ms, norm="h2", delta=0.5, criterion="optimal", n_modes=3)
+    assert summary["retained_points"] == list(ref.reduction.retained)
+    assert summary["retained_modes"] == list(ref.cmca.retained)
+    assert summary["permutations"] == ref.alignment.permutations.tolist()
+    np.testing.assert_allclose(summary["modal_costs"]["sigma_shifted"], ref.cmca.composite_sigma, rtol=1e-12)
+    stable = summary["modal_costs"]["stable_only"]
+    assert [v is None for v in stable] == list(np.isnan(ref.cmca.composite_stable))
+    assert summary["sigma"] == pytest.approx(ref.alignment.sigma) and summary["sigma"] > 0
+    assert len(summary["aligned_eigenvalues"]) == 10 and len(summary["aligned_eigenvalues"][0]) == 5
+    assert all(pair[1] >= 0 for row in summary["aligned_eigenvalues"] for pair in row)
+    assert set(summary["dropped_errors"]) == {str(j) for j in set(range(10)) - set(ref.reduction.retained)}
+    grid = load_grid(out)
+    assert summary["grid_id"] == grid_id(grid)
+    assert grid.provenance["retained_points"] == summary["retained_points"]
+    assert main(["inspect", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["grid_id"] == summary["grid_id"]
+
+
+def test_sweep_counts_do_not_grow_with_delta(tmp_path: Path, models_file: Path) -> None:
+    js = tmp_path / "sweep.json"
+    assert main(["sweep", str(models_file), "--json", str(js), "--quiet", "--deltas", "0.01", "0.1", "1", "10"]) == 0
+    rows = json.loads(js.read_text())["rows"]
+    counts = [r["retained"] for r in rows]
+    assert counts == sorted(counts, reverse=True) and counts[0] >= counts[-1] >= 2
+
+
+def test_exit_codes_and_one_line_errors(tmp_path: Path, models_file: Path, capsys) -> None:
+    assert main(["build", str(tmp_path / "missing.npz"), "--delta", "1", "--modes", "2", "-o",
+                 str(tmp_path / "g.npz")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ERROR: ") and "missing.npz" in err[0]
+    assert not (tmp_path / "g.npz").exists()
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip file at all")
+    assert main(["inspect", str(bad)]) == 1
+    with pytest.raises(SystemExit) as exc:
+        main(["build", str(models_file), "--delta", "-1", "--modes", "2", "-o", "x.npz"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["build", str(models_file), "--delta", "1", "-o", "x.npz"])  # neither --modes nor --energy
+    assert exc.value.code == 2
+    assert main([]) == 2
+
+
+@pytest.mark.parametrize("verb", ["generate", "build", "sweep", "flutter", "inspect", "report"])
+def test_every_verb_has_help(verb: str) -> None:
+    env = dict(os.environ)
+    proc = subprocess.run([sys.executable, "-m", "lpv_model_server.cli.grid", verb, "--help"], capture_output=True,
+                          text=True, env=env, timeout=120, check=False)
+    assert proc.returncode == 0 and "usage: lpv-grid" in proc.stdout
