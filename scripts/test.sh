@@ -4,6 +4,8 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
 bash scripts/setup.sh
+# ROS 2 libraries must be on the loader path before the interpreter starts (tests/ros need them).
+source scripts/ros_env.sh
 v="$here/.venv/bin"
 echo "[test] ruff" >&2
 "$v/ruff" check lpv_model_server tests bench scripts

@@ -1,0 +1,239 @@
+"""The model-server node: Mach in, interpolated reduced-order model, wing-tip responses and diagnostics out.
+
+A thin shell over :class:`lpv_model_server.serving.ModelServer`: ``__init__``
+declares parameters and wires publishers, subscriptions, timers and the
+service; every decision is the library's.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+from lpv_msgs.srv import GetModel
+
+from ..errors import LpvError
+from ..io import grid_id as compute_grid_id
+from ..io import load_grid
+from ..serving import STATUS_HELD, ModelServer, ServedModel, mode_summary, tip_response
+from .convert import grid_info_msg, model_to_msg, response_to_msg
+
+__all__ = ["ModelServerNode", "main"]
+
+_CHOICES = {"publish_policy": ("on_change", "rate"), "out_of_envelope": ("clamp", "hold"),
+            "excitation": ("gust", "impulse", "step")}
+
+
+def _desc(text: str, *, lo: float | None = None, hi: float | None = None, integer: bool = False,
+          read_only: bool = False) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if lo is not None and hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+class ModelServerNode(Node):
+    """ROS 2 node serving the LPV grid (see the package README for topics and parameters)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("lpv_model_server", **kwargs)
+        p = self.declare_parameter
+        p("grid_file", "", _desc("reduced grid file (.npz) written by lpv-grid build", read_only=True))
+        p("mach_topic", "mach", _desc("std_msgs/Float64 topic with the air-data Mach number", read_only=True))
+        p("publish_policy", "on_change", _desc("on_change (with deadband) or rate (rate_hz)"))
+        p("deadband", 0.0005, _desc("Mach change that triggers an on_change publication", lo=0.0, hi=0.1))
+        p("rate_hz", 50.0, _desc("publication rate of the rate policy (Hz)", lo=0.1, hi=1000.0, read_only=True))
+        p("out_of_envelope", "clamp", _desc("clamp (status CLAMPED) or hold (status HELD)"))
+        p("excitation", "gust", _desc("wing-tip response excitation: gust (1-cosine), impulse or step"))
+        p("response_horizon", 2.0, _desc("response horizon (s)", lo=0.01, hi=60.0))
+        p("response_dt", 0.01, _desc("response time step (s)", lo=1e-4, hi=1.0))
+        p("response_rate_hz", 5.0, _desc("wing-tip response publication rate (Hz)", lo=0.1, hi=100.0,
+                                         read_only=True))
+        p("staleness_timeout", 0.5, _desc("input age after which diagnostics report stale data (s)", lo=0.0,
+                                          hi=3600.0))
+        p("qos_depth", 10, _desc("keep-last depth of the topics", lo=1, hi=1000, integer=True, read_only=True))
+        self.add_on_set_parameters_callback(self._validate)
+
+        path = self.get_parameter("grid_file").value
+        if not path:
+            raise LpvError("parameter grid_file is empty: give the grid file written by lpv-grid build")
+        self.grid = load_grid(path)
+        self.grid_id = compute_grid_id(self.grid)
+        self.server = ModelServer(self.grid, out_of_envelope=self.get_parameter("out_of_envelope").value,
+                                  deadband=self.get_parameter("deadband").value)
+        depth = int(self.get_parameter("qos_depth").value)
+        qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        from lpv_msgs.msg import GridInfo, StateSpaceModel, WingTipResponse
+
+        self.pub_model = self.create_publisher(StateSpaceModel, "lpv/model", qos)
+        self.pub_resp = self.create_publisher(WingTipResponse, "lpv/wing_tip_response", qos)
+        self.pub_info = self.create_publisher(GridInfo, "lpv/grid_info", latched)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+        self.create_subscription(Float64, self.get_parameter("mach_topic").value, self._on_mach, qos)
+        self.create_service(GetModel, "lpv/get_model", self._on_get_model)
+        self.pub_info.publish(grid_info_msg(self.grid, self.grid_id))
+        self.latest: ServedModel | None = None
+        self.last_input_time: float | None = None
+        self.last_error = ""
+        self.n_inputs = 0
+        self.response_dirty = False
+        if self.get_parameter("publish_policy").value == "rate":
+            self.create_timer(1.0 / float(self.get_parameter("rate_hz").value), self._on_rate)
+        self.create_timer(1.0 / float(self.get_parameter("response_rate_hz").value), self._on_response_timer)
+        self.create_timer(1.0, self._publish_diagnostics)
+        lo, hi = self.grid.envelope
+        self.get_logger().info(f"serving grid {self.grid_id[:12]} from {path}: Mach {lo:g}..{hi:g}, "
+                               f"{self.grid.models[0].n_states} states")
+
+    # --- parameters -------------------------------------------------------------------------------
+    def _validate(self, params: Sequence[Parameter]) -> SetParametersResult:
+        for prm in params:
+            if prm.name in _CHOICES and prm.value not in _CHOICES[prm.name]:
+                return SetParametersResult(successful=False,
+                                           reason=f"{prm.name} must be one of {_CHOICES[prm.name]}, got {prm.value!r}")
+            if prm.type_ == ParameterType.PARAMETER_DOUBLE and not math.isfinite(float(prm.value)):
+                return SetParametersResult(successful=False, reason=f"{prm.name} must be finite")
+        for prm in params:
+            if hasattr(self, "server"):
+                if prm.name == "out_of_envelope":
+                    self.server.set_policy(prm.value)
+                elif prm.name == "deadband":
+                    self.server.set_deadband(float(prm.value))
+        return SetParametersResult(successful=True)
+
+    # --- input ------------------------------------------------------------------------------------
+    def _on_mach(self, msg: Float64) -> None:
+        self.n_inputs += 1
+        served = self.server.update(float(msg.data))
+        self.last_input_time = time.monotonic()
+        if served.reason:
+            self.last_error = served.reason
+            log = self.get_logger()
+            if served.status == STATUS_HELD:
+                log.warning(served.reason, throttle_duration_sec=1.0)
+            else:
+                log.info(served.reason, throttle_duration_sec=1.0)
+        if served.scheduled is None:
+            return
+        self.latest = served
+        self.response_dirty = True
+        if self.get_parameter("publish_policy").value == "on_change" and self.server.should_publish(served):
+            self._publish(served)
+
+    def _on_rate(self) -> None:
+        if self.latest is not None:
+            self._publish(self.latest)
+
+    def _publish(self, served: ServedModel) -> None:
+        sched = served.scheduled
+        assert sched is not None
+        msg = model_to_msg(sched, status=served.status, grid_id=self.grid_id,
+                           modes=mode_summary(self.grid, sched), stamp=self.get_clock().now().to_msg())
+        self.pub_model.publish(msg)
+        self.server.mark_published(served)
+
+    def _on_response_timer(self) -> None:
+        if self.latest is None or self.latest.scheduled is None or not self.response_dirty:
+            return
+        self.response_dirty = False
+        exc = self.get_parameter("excitation").value
+        dt = float(self.get_parameter("response_dt").value)
+        resp = tip_response(self.latest.scheduled, excitation=exc, dt=dt,
+                            horizon=float(self.get_parameter("response_horizon").value))
+        self.pub_resp.publish(response_to_msg(resp, mach=self.latest.scheduled.parameter, excitation=exc, dt=dt,
+                                              stamp=self.get_clock().now().to_msg()))
+
+    def _on_get_model(self, request: GetModel.Request, response: GetModel.Response) -> GetModel.Response:
+        mach = float(request.mach)
+        if not math.isfinite(mach):
+            response.success, response.message = False, f"invalid Mach {mach!r}"
+            return response
+        try:
+            sched = self.grid.evaluate(mach, out_of_envelope="error")
+        except LpvError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.model = model_to_msg(sched, status=0, grid_id=self.grid_id, modes=mode_summary(self.grid, sched),
+                                      stamp=self.get_clock().now().to_msg())
+        response.success, response.message = True, ""
+        return response
+
+    # --- diagnostics ------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name="lpv_model_server: model", hardware_id=self.grid_id[:12])
+        lo, hi = self.grid.envelope
+        kv = [KeyValue(key="grid_id", value=self.grid_id), KeyValue(key="envelope", value=f"{lo:g}..{hi:g}"),
+              KeyValue(key="inputs_received", value=str(self.n_inputs))]
+        age = None if self.last_input_time is None else time.monotonic() - self.last_input_time
+        stale = age is None or age > float(self.get_parameter("staleness_timeout").value)
+        age_text = "never" if age is None else f"{age:.3f} s"
+        kv.append(KeyValue(key="input_age_s", value=age_text))
+        level, message = DiagnosticStatus.OK, "serving"
+        if self.latest is not None and self.latest.scheduled is not None:
+            sched = self.latest.scheduled
+            modes = mode_summary(self.grid, sched)
+            unstable = [m.name for m in modes if m.unstable]
+            kv += [KeyValue(key="mach", value=f"{sched.parameter:.6g}"),
+                   KeyValue(key="status", value=("OK", "CLAMPED", "HELD")[self.latest.status]),
+                   KeyValue(key="unstable_modes", value=",".join(unstable)),
+                   KeyValue(key="least_damping_ratio", value=f"{min(m.damping_ratio for m in modes):.6g}")]
+            if self.latest.status != 0:
+                level, message = DiagnosticStatus.WARN, self.latest.reason
+            elif unstable:
+                level, message = DiagnosticStatus.WARN, f"unstable modes at this Mach: {', '.join(unstable)}"
+        else:
+            level, message = DiagnosticStatus.WARN, "no valid Mach received yet"
+        if stale and self.latest is not None:
+            level, message = max(level, DiagnosticStatus.WARN), f"input stale (last input {age_text} ago)"
+        kv.append(KeyValue(key="last_error", value=self.last_error))
+        st.level, st.message, st.values = level, message, kv
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point (``model_server`` console script, ``ros2 run lpv_model_server model_server``)."""
+    rclpy.init(args=list(argv) if argv is not None else None)
+    node: ModelServerNode | None = None
+    code = 0
+    try:
+        node = ModelServerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (LpvError, OSError) as exc:
+        print(f"ERROR: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,165 @@
+"""The model-server node as a separate process on real DDS (loopback, own domain).
+
+Every wait is on an event (a matched endpoint, an arrived message, a service response, process exit)
+with a deadline; no sleeps.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import rosenv
+from synthetic import make_smooth_set
+
+from lpv_model_server.io import grid_id, load_grid, save_grid
+from lpv_model_server.pipeline import build_grid
+from lpv_model_server.ros.convert import msg_to_model
+from lpv_msgs.msg import GridInfo, StateSpaceModel
+from lpv_msgs.srv import GetModel
+
+TIMEOUT = 30.0
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture(scope="module")
+def grid_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    ms, _ = make_smooth_set(p=10, m=5, unstable_mode=True)
+    path = tmp_path_factory.mktemp("grid") / "grid.npz"
+    save_grid(build_grid(ms, delta=0.5, n_modes=3).grid, path)
+    return path
+
+
+def start_node(grid: Path, domain_id: int, *params: str) -> subprocess.Popen[str]:
+    args = [str(rosenv.VENV_PYTHON), "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}"]
+    for prm in params:
+        args += ["-p", prm]
+    return subprocess.Popen(args, env=rosenv.ros_env(ROS_DOMAIN_ID=str(domain_id)), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(executor: SingleThreadedExecutor, cond: Callable[[], bool], what: str) -> None:
+    deadline = time.monotonic() + TIMEOUT
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        executor.spin_once(timeout_sec=0.05)
+
+
+class Client:
+    def __init__(self, context: Any) -> None:
+        self.node = rclpy.create_node("lpv_test_client", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.models: list[StateSpaceModel] = []
+        self.infos: list[GridInfo] = []
+        self.pub = self.node.create_publisher(Float64, "mach", QOS)
+        self.node.create_subscription(StateSpaceModel, "lpv/model", self.models.append, QOS)
+        self.srv = self.node.create_client(GetModel, "lpv/get_model")
+
+    def late_info(self) -> None:
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(GridInfo, "lpv/grid_info", self.infos.append, latched)
+
+    def send(self, mach: float, count_before: int) -> StateSpaceModel:
+        self.pub.publish(Float64(data=mach))
+        wait_for(self.executor, lambda: len(self.models) > count_before, f"a model after Mach {mach}")
+        return self.models[-1]
+
+
+@pytest.fixture
+def running(grid_file: Path, domain_id: int, ros_context: Any) -> Iterator[tuple[Client, subprocess.Popen[str]]]:
+    proc = start_node(grid_file, domain_id, "deadband:=0.0", "out_of_envelope:=hold")
+    client = Client(ros_context)
+    try:
+        wait_for(client.executor, lambda: client.pub.get_subscription_count() > 0 and
+                 client.node.count_publishers("lpv/model") > 0, "the node's endpoints")
+        yield client, proc
+    finally:
+        client.node.destroy_node()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=TIMEOUT)
+
+
+def test_models_equal_library_interpolation_and_bad_input_holds(running, grid_file: Path) -> None:
+    client, proc = running
+    grid = load_grid(grid_file)
+    lo, hi = grid.envelope
+    for mach in np.linspace(lo, hi, 7):
+        msg = client.send(float(mach), len(client.models))
+        assert msg.status == StateSpaceModel.STATUS_OK and msg.grid_id == grid_id(grid)
+        model, slopes = msg_to_model(msg)
+        ref = grid.evaluate(msg.mach)
+        for k in ("a", "b", "c", "d", "e"):
+            np.testing.assert_allclose(getattr(model, k), getattr(ref.model, k), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(slopes[k], ref.slopes[k], rtol=0, atol=1e-12)
+    last = client.models[-1]
+    # Slopes are the finite differences of the published models (inside one grid interval).
+    m0 = float(grid.parameter[0])
+    h = 1e-4 * (float(grid.parameter[1]) - m0)
+    a1 = msg_to_model(client.send(m0 + 2 * h, len(client.models)))[0].a
+    a2 = msg_to_model(client.send(m0 + 3 * h, len(client.models)))[0].a
+    np.testing.assert_allclose((a2 - a1) / h, msg_to_model(client.models[-1])[1]["a"], rtol=1e-6, atol=1e-8)
+    # Bad input: NaN, inf, negative, out of envelope -> the last valid model, status HELD, never NaN;
+    # valid input resumes (on_change publishes on a status change, so each case starts from OK).
+    for bad in (math.nan, math.inf, -0.3, hi + 0.5):
+        held_at = client.models[-1].mach
+        msg = client.send(bad, len(client.models))
+        assert msg.status == StateSpaceModel.STATUS_HELD
+        assert all(math.isfinite(v) for v in msg.a) and msg.mach == held_at
+        assert client.send(m0 + 3 * h, len(client.models)).status == StateSpaceModel.STATUS_OK
+    # Still serving afterwards.
+    msg = client.send(0.5 * (lo + hi), len(client.models))
+    assert msg.status == StateSpaceModel.STATUS_OK and msg.mach == pytest.approx(0.5 * (lo + hi))
+    assert last.n_states == grid.models[0].n_states
+    # The service answers, in and out of the envelope.
+    assert client.srv.wait_for_service(timeout_sec=TIMEOUT)
+    fut = client.srv.call_async(GetModel.Request(mach=float(lo)))
+    wait_for(client.executor, fut.done, "the GetModel response")
+    res = fut.result()
+    assert res.success and msg_to_model(res.model)[0].a.tolist() == grid.models[0].a.tolist()
+    fut = client.srv.call_async(GetModel.Request(mach=hi + 1))
+    wait_for(client.executor, fut.done, "the GetModel response")
+    assert not fut.result().success and "envelope" in fut.result().message
+    # GridInfo reaches a subscriber that joins late.
+    client.late_info()
+    wait_for(client.executor, lambda: bool(client.infos), "the latched GridInfo")
+    assert client.infos[0].grid_id == grid_id(grid)
+    assert list(client.infos[0].retained_mach) == grid.parameter.tolist()
+    # SIGTERM: clean exit within a second, no traceback.
+    proc.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    proc.wait(timeout=TIMEOUT)
+    assert time.monotonic() - t0 < 1.0
+    err = proc.stderr.read() if proc.stderr else ""
+    assert proc.returncode == 0 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("content", [b"", b"not a grid file", None])
+def test_bad_grid_file_gives_one_clear_error(tmp_path: Path, domain_id: int, content: bytes | None) -> None:
+    path = tmp_path / "grid.npz"
+    if content is not None:
+        path.write_bytes(content)
+    proc = start_node(path, domain_id)
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 1
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ERROR: ") and str(path) in lines[0]
