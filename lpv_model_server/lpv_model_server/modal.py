@@ -150,19 +150,25 @@ class ModalModel:
                           self.rigid_eigenvalues, self.transform, self.parameter)
 
 
+def _fmt(lam: complex) -> str:
+    """An eigenvalue as text: ``-1`` or ``-0.5+9j`` (6 significant digits)."""
+    z = complex(lam)
+    return f"{z.real:.6g}" if z.imag == 0 else f"{z.real:.6g}{z.imag:+.6g}j"
+
+
 def _check_spectrum(lam: ComplexArray, s_k: FloatArray, where: str, repeat_tol: float, cond_limit: float) -> None:
     scale = max(float(np.max(np.abs(lam))), 1e-300)
     for k in range(lam.size):
         if 1.0 / max(s_k[k], 1e-300) > cond_limit:
             raise ModalFormError(
-                f"{where}eigenvalue {lam[k]:.6g} is nearly defective (condition {1.0 / max(s_k[k], 1e-300):.3g} "
+                f"{where}eigenvalue {_fmt(lam[k])} is nearly defective (condition {1.0 / max(s_k[k], 1e-300):.3g} "
                 f"> {cond_limit:.3g}); the model cannot be block-diagonalised reliably")
         sep = np.abs(lam - lam[k])
         sep[k] = np.inf
         j = int(np.argmin(sep))
         if sep[j] <= repeat_tol * max(abs(lam[k]), 1e-12 * scale):
             raise ModalFormError(
-                f"{where}eigenvalue {lam[k]:.6g} is repeated (also {lam[j]:.6g}); a modal basis is not unique "
+                f"{where}eigenvalue {_fmt(lam[k])} is repeated (also {_fmt(lam[j])}); a modal basis is not unique "
                 "and cannot be aligned")
 
 
