@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job on the built-in default: generate the gtm-like model set, build the reduced
-# aligned grid, write the report.  Everything goes to out/ (override with OUT=...).
+# aligned grid, write the report, then run the ROS 2 node on the grid and query it.
+# Everything goes to out/ (override with OUT=...).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
@@ -9,7 +10,10 @@ out="${OUT:-$here/out}"
 mkdir -p "$out"
 lpv="$here/.venv/bin/lpv-grid"
 "$lpv" generate --preset gtm-like -o "$out/models.npz"
-"$lpv" build "$out/models.npz" --norm h2 --criterion interpolation --energy 0.9 \
+"$lpv" build "$out/models.npz" --norm h2 --delta 20 --criterion optimal --modes 6 \
   -o "$out/grid.npz" --json "$out/summary.json"
 "$lpv" report "$out/models.npz" "$out/grid.npz" -o "$out/report"
-echo "[demo] done: $out/report/index.html" >&2
+# On board: the node on the default grid, answering a service call and Mach inputs.
+source scripts/ros_env.sh
+"$here/.venv/bin/python" scripts/demo_node.py "$out/grid.npz"
+echo "[demo] done: report in $out/report/index.html" >&2
