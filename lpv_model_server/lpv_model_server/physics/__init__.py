@@ -1,0 +1,32 @@
+"""Physics-based flexible-wing aircraft models: the built-in model-set generator and flutter solver.
+
+* :func:`load_wing` / :class:`WingConfig` / :func:`list_presets` - the YAML wing description
+  (presets ``gtm-like``, the default, and ``goland``);
+* :func:`generate_model_set` - strip-theory aeroelastic LTI models of a clamped
+  bending-torsion beam wing on a rigid aircraft (short period), one per Mach number;
+* :func:`flutter_analysis` - p-k flutter solution with Theodorsen's function;
+* :func:`track_modes` - eigenvalues of the generated models followed over Mach.
+"""
+
+from .analysis import TrackedModes, track_modes
+from .beam import BeamModel, build_beam
+from .config import AircraftConfig, Distribution, FlapConfig, WingConfig, list_presets, load_wing
+from .flutter import FlutterResult, flutter_analysis
+from .generator import build_model, generate_model_set
+
+__all__ = [
+    "AircraftConfig",
+    "BeamModel",
+    "Distribution",
+    "FlapConfig",
+    "FlutterResult",
+    "TrackedModes",
+    "WingConfig",
+    "build_beam",
+    "build_model",
+    "flutter_analysis",
+    "generate_model_set",
+    "list_presets",
+    "load_wing",
+    "track_modes",
+]

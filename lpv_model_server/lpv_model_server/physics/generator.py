@@ -1,0 +1,324 @@
+"""The flexible-wing aircraft model generator: one LTI model per Mach number.
+
+Model
+-----
+State vector ``x = [alpha, q, eta_1..eta_m, eta_1'..eta_m', (lag states)]``:
+
+* ``alpha`` (rad) and ``q`` (rad/s): short-period angle of attack and pitch rate of the
+  rigid aircraft (constant speed, level flight, gravity terms neglected), states 0 and 1;
+* ``eta`` (kg^0.5 m): the lowest ``m`` in-vacuo modes of the clamped beam
+  (:mod:`.beam`), mass-normalised, with modal structural damping ``2 zeta omega``;
+* with ``unsteady: true``, two Jones lag states per aerodynamic strip (see below).
+
+Inputs ``u = [elevator (rad), flap (rad)]``, disturbance ``w = [gust]``: a vertical gust
+velocity (m/s, positive up) uniform along the span and at the tail.  Outputs: bending
+``w`` (m) at the sensor stations, torsion ``theta`` (rad), their rates, then ``alpha`` and
+``q``; with the default 5 stations (span fractions 0.2, 0.4, 0.6, 0.8, 1.0: root excluded,
+tip included) ``ny = 22``.  ``D = 0``.
+
+Aerodynamics (strip theory, both semi-spans, symmetric motion) on strips at the Gauss
+points of every beam element (see :mod:`.aero` for the load formulas).  The downwash at a
+strip's three-quarter chord ``Q`` includes the elastic motion, the rigid ``alpha``, the
+pitch rate ``q`` times the distance of that point aft of the aircraft CG, the gust and the
+flap (as ``V tau delta_f``, thin-airfoil effectiveness ``tau``).  Quasi-steady (default):
+Theodorsen's ``C(k) = 1``; unsteady: Jones' approximation
+``C(s) ~ (1 - A1 - A2) + A1 b1/(s + b1) + A2 b2/(s + b2)`` (``s = p b / V``), realised with
+two lag states per strip, ``x_i' = (b_i V / b) (Q - x_i)`` (the gust goes through the same
+Wagner lags; Kussner's function is not modelled separately).  Non-circulatory
+(apparent-mass) loads act on the elastic motion and on the body pitch rate.
+
+Coupling: the wing lift and moment (rigid and elastic parts, both semi-spans) enter the
+short-period equations ``alpha' = q - L / (m V)`` and ``I q' = M``, with the horizontal tail
+(lift slope with Prandtl-Glauert, downwash gradient, pitch-rate arm, elevator effectiveness)
+providing the rest of the rigid-body derivatives.  Inertial coupling between the wing's
+elastic motion and the body is neglected (aircraft mass >> wing modal masses).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from ..model import ModelSet, StateSpaceModel
+from .aero import JONES_A, JONES_B, atmosphere, flap_effectiveness, lift_slope
+from .beam import BeamModel, build_beam
+from .config import WingConfig
+
+__all__ = ["WingAssembly", "assemble", "build_model", "generate_model_set", "signal_names"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class WingAssembly:
+    """Mach-independent pieces of the model (beam, modes, strips), built once per config.
+
+    Attributes
+    ----------
+    config : WingConfig
+    beam : BeamModel
+    strip_y, strip_w : ndarray, shape (s,)
+        Strip span positions and widths, m.
+    b, a : ndarray, shape (s,)
+        Semi-chord (m) and EA position aft of mid-chord in semi-chords (dimensionless).
+    x34 : ndarray, shape (s,)
+        Distance of the strip's three-quarter-chord point aft of the aircraft CG, m.
+    tau, cm_flap : ndarray, shape (s,)
+        Flap effectiveness and quarter-chord moment derivative (zero outside the flap).
+    nw, nt : ndarray, shape (s, m)
+        Modal bending deflection and torsion at the strips.
+    sensor_w, sensor_t : ndarray, shape (n_sensors, m)
+        Modal bending deflection and torsion at the sensor stations.
+    density, speed_of_sound : float
+        Standard atmosphere at the configured altitude, kg/m^3 and m/s.
+    """
+
+    config: WingConfig
+    beam: BeamModel
+    strip_y: FloatArray
+    strip_w: FloatArray
+    b: FloatArray
+    a: FloatArray
+    x34: FloatArray
+    tau: FloatArray
+    cm_flap: FloatArray
+    nw: FloatArray
+    nt: FloatArray
+    sensor_w: FloatArray
+    sensor_t: FloatArray
+    density: float
+    speed_of_sound: float
+
+    @property
+    def n_modes(self) -> int:
+        """Number of retained structural modes ``m``."""
+        return int(self.beam.omega.size)
+
+    @property
+    def n_strips(self) -> int:
+        """Number of aerodynamic strips ``s``."""
+        return int(self.b.size)
+
+    @property
+    def n_states(self) -> int:
+        """State dimension: ``2 + 2 m`` (+ ``2 s`` lag states when unsteady)."""
+        return 2 + 2 * self.n_modes + (2 * self.n_strips if self.config.unsteady else 0)
+
+
+def assemble(cfg: WingConfig, n_modes: int | None = None) -> WingAssembly:
+    """Build the Mach-independent pieces of the model of ``cfg``.
+
+    Parameters
+    ----------
+    cfg : WingConfig
+    n_modes : int, optional
+        Retained modes (``cfg.n_modes`` by default).
+    """
+    beam = build_beam(cfg, n_modes)
+    y, wgt, nw, nt = beam.gauss_strips(cfg.aero_points)
+    eta = y / cfg.semi_span
+    chord = cfg.chord(eta)
+    b = 0.5 * chord
+    a = 2.0 * cfg.elastic_axis - 1.0
+    a_arr = np.full_like(b, a)
+    x34 = cfg.aircraft.wing_position + b * (0.5 - a_arr)
+    tau0, cm0 = flap_effectiveness(cfg.flap.chord_fraction)
+    on = (eta >= cfg.flap.span_start) & (eta <= cfg.flap.span_end)
+    sens_y = np.asarray(cfg.sensors) * cfg.semi_span
+    sw, st = beam.interpolation(sens_y)
+    rho, sos = atmosphere(cfg.altitude)
+    phi = beam.modes
+    return WingAssembly(
+        config=cfg, beam=beam, strip_y=y, strip_w=wgt, b=b, a=a_arr, x34=x34,
+        tau=np.where(on, tau0, 0.0), cm_flap=np.where(on, cm0, 0.0),
+        nw=nw @ phi, nt=nt @ phi, sensor_w=sw @ phi, sensor_t=st @ phi,
+        density=rho, speed_of_sound=sos,
+    )
+
+
+def signal_names(asm: WingAssembly) -> tuple[list[str], list[str], list[str], list[str]]:
+    """State, input, disturbance and output names of the models of ``asm``."""
+    labels = [lab.replace(" ", "") for lab in asm.beam.labels]
+    states = ["alpha", "q"]
+    states += [f"eta{k + 1}_{lab}" for k, lab in enumerate(labels)]
+    states += [f"eta{k + 1}_{lab}_rate" for k, lab in enumerate(labels)]
+    if asm.config.unsteady:
+        for i in (1, 2):
+            states += [f"lag{i}_strip{j + 1}" for j in range(asm.n_strips)]
+    stations = [("tip" if s == 1.0 else f"s{k + 1}") for k, s in enumerate(asm.config.sensors)]
+    outputs = [f"bend_{s}" for s in stations] + [f"torsion_{s}" for s in stations]
+    outputs += [f"bend_rate_{s}" for s in stations] + [f"torsion_rate_{s}" for s in stations]
+    outputs += ["alpha", "q"]
+    return states, ["elevator", "flap"], ["gust"], outputs
+
+
+def _matrices(asm: WingAssembly, mach: float, density: float | None = None
+              ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``A, B, E, C`` of the model at one Mach number (speed ``V = M a``)."""
+    cfg, ac = asm.config, asm.config.aircraft
+    rho = asm.density if density is None else density
+    v = mach * asm.speed_of_sound
+    a0 = lift_slope(mach, cfg.prandtl_glauert)
+    pg = a0 / (2.0 * math.pi)                       # circulatory compressibility factor
+    qbar = 0.5 * rho * v * v
+    m, s = asm.n_modes, asm.n_strips
+    n = asm.n_states
+    ia, iq = 0, 1
+    ie = slice(2, 2 + m)
+    ied = slice(2 + m, 2 + 2 * m)
+    b, a, nw, nt = asm.b, asm.a, asm.nw, asm.nt
+    r34 = b * (0.5 - a)
+
+    # three-quarter-chord downwash Q (m/s) on x, u, w
+    qx = np.zeros((s, n))
+    qx[:, ie] = v * nt
+    qx[:, ied] = -nw + r34[:, None] * nt
+    qx[:, ia] = v
+    qx[:, iq] = asm.x34
+    qu = np.zeros((s, 2))
+    qu[:, 1] = v * asm.tau
+    qw = np.ones((s, 1))
+    # circulatory effective downwash (Theodorsen C(k) = 1 or Jones lags)
+    if cfg.unsteady:
+        c0 = 1.0 - JONES_A[0] - JONES_A[1]
+        qex, qeu, qew = c0 * qx, c0 * qu, c0 * qw
+        lag0 = 2 + 2 * m
+        for i in range(2):
+            cols = lag0 + i * s + np.arange(s)
+            qex[np.arange(s), cols] += JONES_A[i]
+    else:
+        qex, qeu, qew = qx, qu, qw
+    lift_c = (rho * v * a0 * b)[:, None]
+    lcx, lcu, lcw = lift_c * qex, lift_c * qeu, lift_c * qew
+    arm = ((a + 0.5) * b)[:, None]
+    mcx, mcu, mcw = arm * lcx, arm * lcu, arm * lcw
+    mcu[:, 1] += qbar * (2.0 * b) ** 2 * asm.cm_flap * pg
+    # non-circulatory (apparent mass) loads: on x (via rates) and on x_dot
+    pib2 = (math.pi * rho * b * b)[:, None]
+    lnx = np.zeros((s, n))
+    mnx = np.zeros((s, n))
+    lnx[:, ied] = pib2 * v * nt
+    mnx[:, ied] = -pib2 * v * r34[:, None] * nt
+    lnx[:, iq] = pib2[:, 0] * v
+    mnx[:, iq] = -pib2[:, 0] * v * r34
+    lnxd = np.zeros((s, n))
+    mnxd = np.zeros((s, n))
+    lnxd[:, ied] = pib2 * (-nw - (b * a)[:, None] * nt)
+    mnxd[:, ied] = pib2 * (-(b * a)[:, None] * nw - (b * b * (0.125 + a * a))[:, None] * nt)
+    lx, mx = lcx + lnx, mcx + mnx
+
+    wgt = asm.strip_w
+    pw = nw.T * wgt[None, :]                        # generalised-force projections (m, s)
+    pt = nt.T * wgt[None, :]
+    d_ea = ac.wing_position
+    # tail: lift q_bar S_t a_t (alpha_t) with alpha_t = (1 - eps_a) alpha + l_t q / V + tau_e de + wg / V
+    kt = qbar * ac.tail_area * ac.tail_lift_slope * pg
+    ltx = np.zeros(n)
+    ltx[ia] = kt * (1.0 - ac.downwash_gradient)
+    ltx[iq] = kt * ac.tail_arm / v
+    ltu = np.array([kt * ac.elevator_effectiveness, 0.0])
+    ltw = np.array([kt / v])
+
+    lhs = np.eye(n)
+    a_mat = np.zeros((n, n))
+    b_mat = np.zeros((n, 2))
+    e_mat = np.zeros((n, 1))
+    # structure: eta'' + 2 zeta omega eta' + omega^2 eta = Phi^T F
+    om = asm.beam.omega
+    a_mat[ie, ied] = np.eye(m)
+    a_mat[ied, ie] = -np.diag(om**2)
+    a_mat[ied, ied] = -np.diag(2.0 * cfg.structural_damping * om)
+    a_mat[ied] += pw @ lx + pt @ mx
+    b_mat[ied] += pw @ lcu + pt @ mcu
+    e_mat[ied] += pw @ lcw + pt @ mcw
+    lhs[ied] -= pw @ lnxd + pt @ mnxd
+    # rigid aircraft: both semi-spans
+    two_w = 2.0 * wgt
+    lw_x, lw_xd = two_w @ lx, two_w @ lnxd
+    lw_u, lw_w = two_w @ lcu, two_w @ lcw
+    mw_x = two_w @ (mx - d_ea * lx)
+    mw_xd = two_w @ (mnxd - d_ea * lnxd)
+    mw_u = two_w @ (mcu - d_ea * lcu)
+    mw_w = two_w @ (mcw - d_ea * lcw)
+    mv = ac.mass * v
+    a_mat[ia] += -(lw_x + ltx) / mv
+    a_mat[ia, iq] += 1.0
+    lhs[ia] += lw_xd / mv
+    b_mat[ia] += -(lw_u + ltu) / mv
+    e_mat[ia] += -(lw_w + ltw) / mv
+    inertia = ac.pitch_inertia
+    a_mat[iq] += (mw_x - ac.tail_arm * ltx) / inertia
+    lhs[iq] -= mw_xd / inertia
+    b_mat[iq] += (mw_u - ac.tail_arm * ltu) / inertia
+    e_mat[iq] += (mw_w - ac.tail_arm * ltw) / inertia
+    if cfg.unsteady:
+        lag0 = 2 + 2 * m
+        for i in range(2):
+            rows = lag0 + i * s + np.arange(s)
+            rate = JONES_B[i] * v / b
+            a_mat[rows] += rate[:, None] * qx
+            a_mat[rows, rows] -= rate
+            b_mat[rows] += rate[:, None] * qu
+            e_mat[rows] += rate[:, None] * qw
+    lu = scipy.linalg.lu_factor(lhs)
+    a_out = scipy.linalg.lu_solve(lu, a_mat)
+    b_out = scipy.linalg.lu_solve(lu, b_mat)
+    e_out = scipy.linalg.lu_solve(lu, e_mat)
+    ns = len(asm.config.sensors)
+    c = np.zeros((4 * ns + 2, n))
+    c[0:ns, ie] = asm.sensor_w
+    c[ns:2 * ns, ie] = asm.sensor_t
+    c[2 * ns:3 * ns, ied] = asm.sensor_w
+    c[3 * ns:4 * ns, ied] = asm.sensor_t
+    c[4 * ns, ia] = 1.0
+    c[4 * ns + 1, iq] = 1.0
+    return a_out, b_out, e_out, c
+
+
+def build_model(cfg: WingConfig | WingAssembly, mach: float, *, density: float | None = None) -> StateSpaceModel:
+    """The LTI model at one Mach number.
+
+    Parameters
+    ----------
+    cfg : WingConfig or WingAssembly
+        The wing (an assembly avoids rebuilding the beam).
+    mach : float
+        Flight Mach number at the configured altitude (speed ``V = M a``).
+    density : float, optional
+        Air density override, kg/m^3 (the speed of sound stays that of the altitude).
+    """
+    asm = cfg if isinstance(cfg, WingAssembly) else assemble(cfg)
+    a, b, e, c = _matrices(asm, mach, density)
+    st, inp, dist, out = signal_names(asm)
+    return StateSpaceModel(a, b, c, None, e, state_names=st, input_names=inp, disturbance_names=dist,
+                           output_names=out)
+
+
+def generate_model_set(cfg: WingConfig, *, mach: tuple[float, ...] | None = None) -> ModelSet:
+    """Generate the model set of ``cfg`` over its Mach list.
+
+    Parameters
+    ----------
+    cfg : WingConfig
+        The wing, e.g. ``load_wing("gtm-like")``.
+    mach : tuple of float, optional
+        Mach numbers to use instead of ``cfg.mach`` (strictly increasing).
+
+    Returns
+    -------
+    ModelSet
+        One model per Mach number, ``rigid_states = (0, 1)`` (alpha, q).
+    """
+    asm = assemble(cfg)
+    machs = tuple(cfg.mach if mach is None else mach)
+    mats = [_matrices(asm, float(mk)) for mk in machs]
+    st, inp, dist, out = signal_names(asm)
+    return ModelSet.from_arrays(
+        np.asarray(machs), np.stack([x[0] for x in mats]), np.stack([x[1] for x in mats]),
+        np.stack([x[3] for x in mats]), None, np.stack([x[2] for x in mats]),
+        rigid_states=(0, 1), state_names=st, input_names=inp, disturbance_names=dist, output_names=out,
+    )
