@@ -47,7 +47,8 @@ def main(grid_file: str) -> int:
         while not fut.done():
             ex.spin_once(timeout_sec=0.05)
         res = fut.result()
-        print(f"[demo] GetModel(0.7): success={res.success} n_states={res.model.n_states} grid={res.model.grid_id[:12]}")
+        print(f"[demo] GetModel(0.7): success={res.success} n_states={res.model.n_states} "
+              f"grid={res.model.grid_id[:12]}")
         for mach in (0.6, 0.78, 0.86):
             n = len(got)
             pub.publish(Float64(data=mach))
