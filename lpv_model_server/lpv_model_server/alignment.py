@@ -90,6 +90,14 @@ class AlignmentResult:
         return int(self.permutations.shape[1])
 
 
+def aligned_models(aligned: AlignmentResult | Sequence[ModalModel],
+                   sigma: float | None) -> tuple[tuple[ModalModel, ...], float]:
+    """The aligned models and the shift to use: the given ``sigma``, else the alignment's (0 for bare models)."""
+    if isinstance(aligned, AlignmentResult):
+        return aligned.models, aligned.sigma if sigma is None else float(sigma)
+    return tuple(aligned), 0.0 if sigma is None else float(sigma)
+
+
 def auto_sigma(models: Sequence[ModalModel]) -> float:
     """Shift strictly greater than the largest positive modal real part over the set.
 

@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from .alignment import AlignmentResult
+from .alignment import AlignmentResult, aligned_models
 from .errors import GridError, InvalidValueError
 from .modal import ModalModel
 from .model import StateSpaceModel
@@ -180,12 +180,7 @@ def agssd(aligned: AlignmentResult | Sequence[ModalModel], *, delta: float, metr
     -------
     GridReduction
     """
-    if isinstance(aligned, AlignmentResult):
-        models = aligned.models
-        sig = aligned.sigma if sigma is None else float(sigma)
-    else:
-        models = tuple(aligned)
-        sig = 0.0 if sigma is None else float(sigma)
+    models, sig = aligned_models(aligned, sigma)
     if not models:
         raise GridError("no grid points to reduce")
     if not (np.isfinite(delta) and delta > 0):

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from .alignment import AlignmentResult
+from .alignment import AlignmentResult, aligned_models
 from .errors import InvalidValueError
 from .modal import ModalModel
 from .model import ModelSet, StateSpaceModel
@@ -215,12 +215,7 @@ def cmca(aligned: AlignmentResult | Sequence[ModalModel], *, n_modes: int | None
     -------
     CmcaResult
     """
-    if isinstance(aligned, AlignmentResult):
-        models = aligned.models
-        sig = aligned.sigma if sigma is None else float(sigma)
-    else:
-        models = tuple(aligned)
-        sig = 0.0 if sigma is None else float(sigma)
+    models, sig = aligned_models(aligned, sigma)
     if not models:
         raise InvalidValueError("no grid points for the modal cost analysis")
     m = models[0].n_modes
