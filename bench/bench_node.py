@@ -116,25 +116,31 @@ def _spin(node: Any) -> int:
 
 
 def role_echo(grid_file: str) -> int:
-    """The baseline: Float64 in, the pre-built StateSpaceModel out (mach and stamp set)."""
+    """The baseline: Float64 in (raw), the StateSpaceModel serialised once out, with mach and stamp written."""
     import rclpy
+    from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
     from lpv_msgs.msg import StateSpaceModel
 
-    template = _template_model(grid_file)
+    buf = bytearray(serialize_message(_template_model(grid_file)))
+    fmt = "<" if buf[1] & 1 else ">"
+    (n,) = struct.unpack_from(fmt + "I", buf, 12)  # as _cdr_mach: mach after the stamp and frame_id
+    off = 12 + n
+    off = 4 + off + (-off % 8)
+    pack_stamp, pack_mach = struct.Struct(fmt + "iI").pack_into, struct.Struct(fmt + "d").pack_into
     rclpy.init()
     node = rclpy.create_node("bench_echo")
     topic_in, topic_out = TOPICS["echo"]
     pub = node.create_publisher(StateSpaceModel, topic_out, _qos(NODE_QOS_DEPTH))
     clock = node.get_clock()
 
-    def on_mach(msg: Float64) -> None:
-        template.mach = float(msg.data)
-        template.header.stamp = clock.now().to_msg()
-        pub.publish(template)
+    def on_mach(data: bytes) -> None:
+        pack_mach(buf, off, struct.unpack_from("<d" if data[1] & 1 else ">d", data, 4)[0])
+        pack_stamp(buf, 4, *divmod(clock.now().nanoseconds, 1_000_000_000))
+        pub.publish(bytes(buf))
 
-    node.create_subscription(Float64, topic_in, on_mach, _qos(NODE_QOS_DEPTH))
+    node.create_subscription(Float64, topic_in, on_mach, _qos(NODE_QOS_DEPTH), raw=True)
     return _spin(node)
 
 
@@ -149,6 +155,7 @@ def _wait_matched(counts: list[Any], what: str) -> None:
 def role_pub() -> int:
     """Publisher: on ``run TARGET RATE N LO HI PATH`` sends N distinct Mach values in (LO, HI) at RATE Hz."""
     import rclpy
+    from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
     rclpy.init()
@@ -164,20 +171,23 @@ def role_pub() -> int:
             words[6]
         pub = pubs[target]
         values = lo + (hi - lo) * (np.arange(n) + 1.0) / (n + 1.0)
-        msgs = [Float64(data=float(v)) for v in values]
+        # Serialised beforehand and published raw: the instrument's own publish is as short as it gets.
+        msgs = [serialize_message(Float64(data=float(v))) for v in values]
         sent = np.zeros(n, dtype=np.int64)
+        sent_wall = np.zeros(n, dtype=np.int64)
         period = int(1e9 / rate)
         print("start", flush=True)
         t0 = time.monotonic_ns() + 1_000_000
-        for i, msg in enumerate(msgs):
+        for i, data in enumerate(msgs):
             due = t0 + i * period
             now = time.monotonic_ns()
             if now < due:
                 time.sleep((due - now) * 1e-9)
+            sent_wall[i] = time.time_ns()
             sent[i] = time.monotonic_ns()
-            pub.publish(msg)
+            pub.publish(data)
         elapsed = (sent[-1] - sent[0]) * 1e-9 if n > 1 else 0.0
-        np.savez(path, mach=values, sent=sent)
+        np.savez(path, mach=values, sent=sent, sent_wall=sent_wall)
         print(f"sent {n} {elapsed:.6f}", flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
@@ -201,11 +211,13 @@ def role_sub() -> int:
 
     rclpy.init()
     node = rclpy.create_node("bench_sub")
-    received: dict[str, list[tuple[int, float]]] = {t: [] for t in TOPICS}
+    received: dict[str, list[tuple[int, int, float]]] = {t: [] for t in TOPICS}
     subs = []
     for target, (_, topic_out) in TOPICS.items():
-        def on_model(data: bytes, target: str = target) -> None:
-            received[target].append((time.monotonic_ns(), _cdr_mach(data)))
+        def on_model(data: bytes, info: dict[str, int], target: str = target) -> None:
+            # info: the MessageInfo; received_timestamp is the system-clock time at which the
+            # sample reached this process's DDS reader (rmw_fastrtps: the sample's reception time).
+            received[target].append((time.monotonic_ns(), info["received_timestamp"], _cdr_mach(data)))
 
         subs.append(node.create_subscription(StateSpaceModel, topic_out, on_model, _qos(INSTRUMENT_DEPTH), raw=True))
     _wait_matched([s.get_publisher_count for s in subs], "the targets' publishers")
@@ -218,7 +230,8 @@ def role_sub() -> int:
             elif words and words[0] == "dump":
                 rows, received[words[1]] = received[words[1]], []
                 np.savez(words[2], recv=np.array([r[0] for r in rows], dtype=np.int64),
-                         mach=np.array([r[1] for r in rows], dtype=np.float64))
+                         reader=np.array([r[1] for r in rows], dtype=np.int64),
+                         mach=np.array([r[2] for r in rows], dtype=np.float64))
                 print(len(rows), flush=True)
             else:
                 break
@@ -297,7 +310,8 @@ class Phase:
     n: int
     send_rate: float
     received: int
-    latency_ms: np.ndarray  # per input in send order, NaN where no model came back
+    latency_ms: np.ndarray  # per input in send order, NaN where no model came back: to the callback
+    reader_ms: np.ndarray  # the same, to the subscriber's DDS reader (system clock)
     cpu_pct: float
     rss_before: float
     rss_after: float
@@ -314,10 +328,10 @@ class Phase:
         self.held = bool(self.send_rate >= 0.97 * self.rate and self.received >= 0.99 * self.n
                          and self.growth_ms < max(0.5, float(first)))
 
-    def pct(self, q: float) -> float:
+    def pct(self, q: float, *, reader: bool = False) -> float:
         if not self.received:
             return float("nan")
-        return float(np.nanpercentile(self.latency_ms, q))
+        return float(np.nanpercentile(self.reader_ms if reader else self.latency_ms, q))
 
 
 class Bench:
@@ -367,14 +381,17 @@ class Bench:
         rss1 = vm_rss_mb(pid)
         with np.load(sent_file) as s, np.load(recv_file) as r:
             values, sent, mach, recv = s["mach"], s["sent"], r["mach"], r["recv"]
+            sent_wall, reader = s["sent_wall"], r["reader"]
         idx = np.clip(np.searchsorted(values, mach), 0, n - 1)
         ok = values[idx] == mach
         lat = np.full(n, np.nan)
         lat[idx[ok]] = (recv[ok] - sent[idx[ok]]) * 1e-6
+        lat_reader = np.full(n, np.nan)
+        lat_reader[idx[ok]] = (reader[ok] - sent_wall[idx[ok]]) * 1e-6
         sent_file.unlink()
         recv_file.unlink()
         return Phase(target, rate, n, (n - 1) / elapsed if elapsed > 0 else float("inf"), int(np.sum(ok)), lat,
-                     100.0 * (cpu1 - cpu0) / (w1 - w0), rss0, rss1)
+                     lat_reader, 100.0 * (cpu1 - cpu0) / (w1 - w0), rss0, rss1)
 
     def stop(self) -> None:
         for child in (self.pub, self.sub, *self.targets.values()):
@@ -386,9 +403,9 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    from lpv_model_server.ros.convert import model_to_msg
     from lpv_model_server.ros.node import ModelServerNode
     from lpv_model_server.serving import mode_summary
 
@@ -397,9 +414,12 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
     node = ModelServerNode(context=ctx, parameter_overrides=[Parameter("grid_file", value=str(grid_file)),
                                                              Parameter("deadband", value=0.0)])
     try:
+        if node.wire is None:
+            raise SystemExit("bench: the node did not take the pre-serialised path (see its log)")
         lo, hi = node.grid.envelope
         values = lo + (hi - lo) * (np.arange(2 * n) + 1.0) / (2 * n + 1.0)
-        out = {k: np.empty(n) for k in ("update", "mode_summary", "model_to_msg", "compute", "callback")}
+        inputs = [serialize_message(Float64(data=float(v))) for v in values[1::2]]
+        out = {k: np.empty(n) for k in ("update", "mode_summary", "encode", "compute", "callback")}
         pc = time.perf_counter_ns
         for i in range(n):  # the two measurements interleaved, on distinct Mach values
             t0 = pc()
@@ -408,15 +428,21 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
             assert served.scheduled is not None
             modes = mode_summary(node.grid, served.scheduled)
             t2 = pc()
-            model_to_msg(served.scheduled, status=served.status, grid_id=node.grid_id, modes=modes,
-                         stamp=node.get_clock().now().to_msg())
+            node.wire.encode(served.scheduled, modes, served.status, node.get_clock().now().nanoseconds)
             t3 = pc()
-            msg = Float64(data=float(values[2 * i + 1]))
+            node._on_mach_raw(inputs[i])
             t4 = pc()
-            node._on_mach(msg)
-            t5 = pc()
-            out["update"][i], out["mode_summary"][i], out["model_to_msg"][i] = t1 - t0, t2 - t1, t3 - t2
-            out["compute"][i], out["callback"][i] = t3 - t0, t5 - t4
+            out["update"][i], out["mode_summary"][i], out["encode"][i] = t1 - t0, t2 - t1, t3 - t2
+            out["compute"][i], out["callback"][i] = t3 - t0, t4 - t3
+        # The same callback with 10 ms of idle time before each call, as between inputs at 100 Hz:
+        # what an idle gap costs on this machine (caches and predictors of a shared core go cold).
+        reps = min(n, 300)
+        out["callback, 10 ms idle before each"] = np.empty(reps)
+        for i in range(reps):
+            time.sleep(0.01)
+            t0 = pc()
+            node._on_mach_raw(inputs[i])
+            out["callback, 10 ms idle before each"][i] = pc() - t0
         # The node's timers share its one thread with the Mach callback: an input that arrives while one
         # runs waits for it.  Each timer callback timed as the executor would call it (the response timer
         # with a new input pending, as under continuous input).
@@ -478,6 +504,9 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
     rows: list[tuple[str, float, float, str, str]] = [
         ("latency p50 @100 Hz (ms)", node.pct(50), echo.pct(50), "", ""),
         ("latency p99 @100 Hz (ms)", node.pct(99), echo.pct(99), "< 2 ms", verdict(node.pct(99) < 2.0)),
+        ("  to the reader: p50 (ms)", node.pct(50, reader=True), echo.pct(50, reader=True), "", ""),
+        ("  to the reader: p99 (ms)", node.pct(99, reader=True), echo.pct(99, reader=True), "< 2 ms",
+         verdict(node.pct(99, reader=True) < 2.0)),
         ("highest rate held (Hz)", highest("node"), highest("echo"), "", ""),
         ("CPU share @100 Hz (% core)", node.cpu_pct, echo.cpu_pct, "", ""),
         ("RSS before (MB)", rss["node"].rss_before, rss["echo"].rss_before, "", ""),
@@ -495,8 +524,9 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
         print(f"{name:34} {a:9.3f} {b:9.3f} {ratio}  {goal:10} {res}")
     print(f"\ncompute per update, in-process on the same grid ({comp['compute'].size} updates), ms:")
     for key, label in (("update", "ModelServer.update"), ("mode_summary", "mode_summary"),
-                       ("model_to_msg", "model_to_msg"), ("compute", "compute = sum of the three"),
-                       ("callback", "node._on_mach (whole callback)"),
+                       ("encode", "ModelSerializer.encode"), ("compute", "compute = sum of the three"),
+                       ("callback", "node._on_mach_raw (whole callback)"),
+                       ("callback, 10 ms idle before each", "  the same, 10 ms idle before each"),
                        *((k, k) for k in comp if k.startswith("timer "))):
         print(f"  {label:34} p50 {np.median(comp[key]):7.4f}   p99 {np.percentile(comp[key], 99):7.4f}")
     share = c50 / node.pct(50)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import math
+import struct
 import sys
 import time
 from collections.abc import Sequence
@@ -28,6 +29,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 
 from lpv_msgs.srv import GetModel
@@ -47,6 +49,7 @@ from ..serving import (
     tip_response,
 )
 from .convert import grid_info_msg, model_to_msg, response_to_msg
+from .wire import ModelSerializer
 
 __all__ = ["ModelServerNode", "main"]
 
@@ -110,7 +113,10 @@ class ModelServerNode(Node):
         self.pub_resp = self.create_publisher(WingTipResponse, "lpv/wing_tip_response", qos)
         self.pub_info = self.create_publisher(GridInfo, "lpv/grid_info", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.create_subscription(Float64, self.get_parameter("mach_topic").value, self._on_mach, qos)
+        self.wire = self._model_serializer(StateSpaceModel)
+        # Raw: the callback reads the one float64 of the CDR (after the 4-byte encapsulation
+        # header) instead of having a Float64 object built for it.
+        self.create_subscription(Float64, self.get_parameter("mach_topic").value, self._on_mach_raw, qos, raw=True)
         self.create_service(GetModel, "lpv/get_model", self._on_get_model)
         self.pub_info.publish(grid_info_msg(self.grid, self.grid_id))
         self.latest: ServedModel | None = None
@@ -135,6 +141,13 @@ class ModelServerNode(Node):
         self.publish_policy = str(self.get_parameter("publish_policy").value)
         self._set_rate_timer(self.publish_policy == "rate")
         self.create_timer(0.05, self._tick)
+        # The responses under continuous input: a one-shot timer started after an input, so that the
+        # response (about 1 ms of CPU, several on a cold core) runs half an input interval later,
+        # when the subscribers have taken that input's model and before the next input arrives.
+        # Computed right after the publication, it competed with them for the CPU and set the
+        # latency tail (p99) of one model in twenty at 100 Hz.
+        self.response_timer = self.create_timer(0.005, self._on_response_timer, autostart=False)
+        self.response_scheduled = False
         lo, hi = self.grid.envelope
         self.get_logger().info(f"serving grid {self.grid_id[:12]} from {path}: Mach {lo:g}..{hi:g}, "
                                f"{self.grid.models[0].n_states} states")
@@ -175,12 +188,41 @@ class ModelServerNode(Node):
             self.destroy_timer(self.rate_timer)
             self.rate_timer = None
 
+    def _model_serializer(self, msg_type: Any) -> ModelSerializer | None:
+        """The pre-serialised model path, if rclpy reads its bytes back to model_to_msg's messages."""
+        try:
+            wire = ModelSerializer(self.grid, self.grid_id)
+            lo, hi = self.grid.envelope
+            for mach, status in ((lo, 0), (0.5 * (lo + hi), 1), (hi, 2)):
+                sched = self.grid.evaluate(mach)
+                modes = mode_summary(self.grid, sched)
+                stamp = self.get_clock().now()
+                want = model_to_msg(sched, status=status, grid_id=self.grid_id, modes=modes, stamp=stamp.to_msg())
+                got = deserialize_message(wire.encode(sched, modes, status, stamp.nanoseconds), msg_type)
+                if got != want:
+                    raise ValueError(f"rclpy reads the bytes at Mach {mach:g} back to a different message")
+        except ValueError as exc:
+            self.get_logger().warning(f"pre-serialised model messages disabled ({exc}); building messages instead")
+            return None
+        return wire
+
     # --- input ------------------------------------------------------------------------------------
+    def _on_mach_raw(self, data: bytes) -> None:
+        # Encapsulation byte 1: 1 = little-endian CDR, 0 = big-endian.  A short sample (not a
+        # Float64) counts as an invalid value: the last model is held, as for NaN.
+        if len(data) < 12:
+            self._serve(math.nan)
+            return
+        self._serve(struct.unpack_from("<d" if data[1] & 1 else ">d", data, 4)[0])
+
     def _on_mach(self, msg: Float64) -> None:
+        self._serve(float(msg.data))
+
+    def _serve(self, value: float) -> None:
         now = time.monotonic()
         self.n_inputs += 1
-        value = float(msg.data)
         served = self.server.update(value)
+        previous = self.monitor.last_time
         self.monitor.observe(value, now)
         if served.reason:
             self.last_error = served.reason
@@ -197,8 +239,17 @@ class ModelServerNode(Node):
         if served.scheduled is not None and self.publish_policy == "on_change" and self.server.should_publish(served):
             self._publish(served)
         self._check_health(now)
-        if self.response_dirty and now - self.last_response_time >= self.response_period:
-            self._publish_response(now)
+        due = now - self.last_response_time >= self.response_period
+        if self.response_dirty and due and not self.response_scheduled:
+            gap = 0.01 if previous is None else now - previous
+            self.response_timer.timer_period_ns = int(1e9 * min(max(0.5 * gap, 0.0005), 0.025))
+            self.response_timer.reset()
+            self.response_scheduled = True
+
+    def _on_response_timer(self) -> None:
+        self.response_timer.cancel()
+        self.response_scheduled = False
+        self._publish_response(time.monotonic())
 
     def _on_rate(self) -> None:
         # This timer exists only while the policy is rate (_set_rate_timer).
@@ -208,9 +259,12 @@ class ModelServerNode(Node):
     def _publish(self, served: ServedModel) -> None:
         sched = served.scheduled
         assert sched is not None
-        msg = model_to_msg(sched, status=served.status, grid_id=self.grid_id,
-                           modes=self.latest_modes, stamp=self.get_clock().now().to_msg())
-        self.pub_model.publish(msg)
+        stamp = self.get_clock().now()
+        if self.wire is not None:
+            self.pub_model.publish(self.wire.encode(sched, self.latest_modes, served.status, stamp.nanoseconds))
+        else:
+            self.pub_model.publish(model_to_msg(sched, status=served.status, grid_id=self.grid_id,
+                                                modes=self.latest_modes, stamp=stamp.to_msg()))
         self.server.mark_published(served)
 
     def _tick(self) -> None:

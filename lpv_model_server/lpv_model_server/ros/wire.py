@@ -1,0 +1,215 @@
+"""Pre-serialised lpv_msgs/StateSpaceModel: the CDR bytes of one grid's messages, written in place.
+
+Every message the node publishes for one grid has the same layout: the array lengths, the names,
+the mode list and the grid id do not change with Mach, so neither do the offsets of the fields
+that do (stamp, Mach, matrices, slopes, bracket, mode frequencies, status).  A
+:class:`ModelSerializer` serialises the constant part once into a buffer and, per update, writes
+the changing fields at their offsets (numpy copies and ``struct.pack_into``); the node publishes
+the bytes (``Publisher.publish(bytes)``, rmw's serialised-message path).  That skips building a
+Python message (``model_to_msg``) and the type support's conversion of it, the bulk of the node's
+per-update work besides the executor.
+
+The format is plain CDR (XCDR1) as Fast DDS writes it for ROS 2: a 4-byte encapsulation header
+(``00 01 00 00`` little-endian, ``00 00 00 00`` big-endian), then the fields in .msg order, each
+primitive aligned to its size relative to the end of that header; a string is a uint32 length
+that counts its terminating NUL, the bytes and the NUL; a sequence is a uint32 count then the
+elements (no alignment for the elements of an empty sequence).  Padding bytes are written as
+zeros.  The node checks at start that rclpy reads the bytes back to exactly the message
+``model_to_msg`` builds, and falls back to that path otherwise (tests compare byte for byte
+against rosbags' CDR serialiser and round-trip through rclpy).
+
+Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..schedule import LpvGrid, ScheduledModel
+from ..serving import ModeSummary
+
+__all__ = ["ModelSerializer"]
+
+_SLOTS = ("a", "b", "e", "c", "d")
+#: A uint32 count below 2**20 read (with a zero or another count) as one float64 word gives a
+#: subnormal or zero, never NaN or inf: the finiteness check may read across the counts.
+_COUNT_LIMIT = 1 << 20
+
+
+class _Writer:
+    """Appends CDR fields to a buffer, aligned relative to the payload (after the 4-byte header)."""
+
+    def __init__(self, order: str) -> None:
+        self.order = order
+        self.buf = bytearray(b"\x00\x01\x00\x00" if order == "<" else b"\x00\x00\x00\x00")
+
+    def align(self, size: int) -> int:
+        pad = -(len(self.buf) - 4) % size
+        self.buf += b"\x00" * pad
+        return len(self.buf)
+
+    def put(self, fmt: str, *values: float | int) -> int:
+        """One primitive (``fmt`` a single struct code); returns its offset in the buffer."""
+        off = self.align(struct.calcsize(fmt))
+        self.buf += struct.pack(self.order + fmt, *values)
+        return off
+
+    def string(self, text: str) -> None:
+        data = text.encode("utf-8")
+        if b"\x00" in data:
+            raise ValueError(f"string {text!r} contains a NUL character")
+        self.put("I", len(data) + 1)
+        self.buf += data + b"\x00"
+
+    def strings(self, texts: Sequence[str]) -> None:
+        self.put("I", len(texts))
+        for t in texts:
+            self.string(t)
+
+    def doubles(self, count: int) -> int:
+        """A float64 sequence of ``count`` zeros; returns the offset of its first element."""
+        self.put("I", count)
+        if count == 0:
+            return len(self.buf)
+        off = self.align(8)
+        self.buf += bytes(8 * count)
+        return off
+
+
+class ModelSerializer:
+    """CDR bytes of the StateSpaceModel messages of one grid, built by writing fields in place.
+
+    Parameters
+    ----------
+    grid : LpvGrid
+        The grid served (fixes the array lengths, names and mode list).
+    grid_id : str
+        The ``grid_id`` field.
+    frame_id : str, keyword-only
+        ``header.frame_id``.
+    modes : sequence of ModeSummary, keyword-only
+        A mode summary of this grid (its names and aligned indices are constant; the values are
+        rewritten per message).  Default: the summary at the grid's first point.
+
+    Notes
+    -----
+    Not thread-safe: one buffer is rewritten per call of :meth:`encode`.
+    """
+
+    def __init__(self, grid: LpvGrid, grid_id: str, *, frame_id: str = "",
+                 modes: Sequence[ModeSummary] | None = None) -> None:
+        from ..serving import mode_summary
+
+        order = "<" if sys.byteorder == "little" else ">"
+        self.order = order
+        first = grid.evaluate(float(grid.parameter[0]))
+        m = first.model
+        if modes is None:
+            modes = mode_summary(grid, first)
+        self.mode_keys = tuple((s.name, int(s.aligned_index)) for s in modes)
+        w = _Writer(order)
+        self._stamp = w.put("i", 0)
+        w.put("I", 0)
+        w.string(frame_id)
+        self._mach = w.put("d", 0.0)
+        for dim in (m.n_states, m.n_inputs, m.n_disturbances, m.n_outputs):
+            w.put("I", int(dim))
+        self.sizes = {k: int(getattr(m, k).size) for k in _SLOTS}
+        if sum(self.sizes.values()) >= _COUNT_LIMIT:
+            raise ValueError(f"model too large for the pre-serialised path ({sum(self.sizes.values())} values)")
+        offsets = {}
+        for k in _SLOTS:
+            offsets[k] = w.doubles(self.sizes[k])
+        for k in _SLOTS:
+            offsets["d" + k] = w.doubles(self.sizes[k])
+        for names in (m.state_names, m.input_names, m.disturbance_names, m.output_names):
+            w.strings(list(names))
+        self._lower = w.put("I", 0)
+        self._upper = w.put("I", 0)
+        self._weight = w.put("d", 0.0)
+        w.put("I", len(self.mode_keys))
+        self._modes: list[tuple[int, int]] = []
+        for name, index in self.mode_keys:
+            w.string(name)
+            w.put("I", index)
+            off_wn = w.put("d", 0.0)
+            w.put("d", 0.0)
+            self._modes.append((off_wn, w.put("B", 0)))
+        w.string(grid_id)
+        self._status = w.put("B", 0)
+        self.buf = w.buf
+        dt = np.dtype(np.float64).newbyteorder("<" if order == "<" else ">")
+        self._views = {k: np.frombuffer(self.buf, dtype=dt, count=self.sizes[k[-1]], offset=off)
+                       for k, off in offsets.items()}
+        # All matrix and slope values, with the counts and padding between them (see _COUNT_LIMIT).
+        start, end = offsets["a"], offsets["dd"] + 8 * self.sizes["d"]
+        self._all = np.frombuffer(self.buf, dtype=dt, count=(end - start) // 8, offset=start)
+        self._pack_stamp = struct.Struct(order + "iI").pack_into
+        self._pack_d = struct.Struct(order + "d").pack_into
+        self._pack_i = struct.Struct(order + "I").pack_into
+        self._pack_mode = struct.Struct(order + "dd").pack_into
+        self._pack_b = struct.Struct("B").pack_into
+
+    @property
+    def size(self) -> int:
+        """Length of every message in bytes (with the encapsulation header)."""
+        return len(self.buf)
+
+    def encode(self, sched: ScheduledModel, modes: Sequence[ModeSummary], status: int, stamp_ns: int) -> bytes:
+        """The message for one scheduled model, as CDR bytes.
+
+        Parameters
+        ----------
+        sched : ScheduledModel
+            From the grid given at construction.
+        modes : sequence of ModeSummary
+            Its mode summary (same names and order as at construction).
+        status : int
+            ``StateSpaceModel.STATUS_*``.
+        stamp_ns : int
+            ``header.stamp`` in nanoseconds (ROS time).
+
+        Raises
+        ------
+        ValueError
+            On a non-finite value (nothing is returned for it), a model of other sizes, or a mode
+            list that differs from the construction's.
+        """
+        m = sched.model
+        views = self._views
+        for k in _SLOTS:
+            x = getattr(m, k)
+            s = sched.slopes[k]
+            if x.size != self.sizes[k] or s.size != self.sizes[k]:
+                raise ValueError(f"field {k} has {x.size} values, this serializer was built for {self.sizes[k]}")
+            views[k][:] = x.reshape(-1)
+            views["d" + k][:] = s.reshape(-1)
+        if len(modes) != len(self._modes):
+            raise ValueError(f"{len(modes)} modes given, this serializer was built for {len(self._modes)}")
+        buf = self.buf
+        for (off_wn, off_unstable), mode, key in zip(self._modes, modes, self.mode_keys, strict=True):
+            if mode.name != key[0]:
+                raise ValueError(f"mode {mode.name!r} where this serializer has {key[0]!r}")
+            wn, zeta = mode.natural_frequency, mode.damping_ratio
+            if not (math.isfinite(wn) and math.isfinite(zeta)):
+                raise ValueError(f"non-finite frequency or damping of mode {mode.name}: refusing to build a message")
+            self._pack_mode(buf, off_wn, wn, zeta)
+            self._pack_b(buf, off_unstable, 1 if mode.unstable else 0)
+        mach, weight = float(sched.parameter), float(sched.weight)
+        # A NaN or an infinity anywhere makes the sum non-finite (so does an overflow of the sum,
+        # which refuses the message too: the safe side).
+        if not (math.isfinite(float(np.sum(self._all))) and math.isfinite(mach) and math.isfinite(weight)):
+            raise ValueError("non-finite entry in the model or its slopes: refusing to build a message")
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        self._pack_stamp(buf, self._stamp, sec, nsec)
+        self._pack_d(buf, self._mach, mach)
+        self._pack_i(buf, self._lower, int(sched.lower))
+        self._pack_i(buf, self._upper, int(sched.upper))
+        self._pack_d(buf, self._weight, weight)
+        self._pack_b(buf, self._status, int(status))
+        return bytes(buf)
