@@ -3,28 +3,38 @@
 Three kinds of process on one machine, all in a ROS domain of this run's own (loopback discovery):
 
 * a publisher process sends std_msgs/Float64 Mach values at a fixed rate (open loop: it does not wait
-  for answers) and records the send time of each value (``time.monotonic_ns``, CLOCK_MONOTONIC, which
-  is common to all processes of one machine); every value of one measurement is distinct;
+  for answers), serialised beforehand and published raw, and records the send time of each value
+  just before its publish, twice: ``time.monotonic_ns`` (CLOCK_MONOTONIC, common to all processes of
+  one machine) and ``time.time_ns`` (the system clock, the one DDS stamps receptions with); every
+  value of one measurement is distinct;
 * the process under test: the node (``python -m lpv_model_server.ros.node`` on the default grid,
   ``deadband:=0.0`` so that every input yields one model, all other parameters at their defaults), or
   the baseline;
-* a subscriber process records the receive time of each StateSpaceModel (at the start of its
-  callback; raw subscription, the ``mach`` field read from the CDR bytes, so the instrument does not
-  pay for deserialising 10 kB messages) and the ``mach`` it carries.
+* a subscriber process records, for each StateSpaceModel, the start of its callback (monotonic) and
+  the sample's ``received_timestamp`` from the callback's MessageInfo (the system-clock time at
+  which rmw_fastrtps's reader got the sample, before this process's executor ran), and the ``mach``
+  it carries (raw subscription, ``mach`` read from the CDR bytes, so the instrument does not pay
+  for deserialising 10 kB messages).
 
-Latency of one update = receive time - send time of its Mach value, joined on the value (the node's
-header stamp is its own clock at publication, so it is not used).
+Latency of one update, joined on the Mach value (the node's header stamp is its own clock at
+publication, so it is not used):
+
+* to the callback = callback start - send time (monotonic): what a Python subscriber sees; it
+  includes the wake-up of the subscriber's own rclpy executor (0.1-0.5 ms here);
+* to the reader = received_timestamp - send time (system clock): when the model has reached the
+  subscriber process, whatever runs its callbacks (a C++ controller's executor, say).
 
 Baseline (named, the floor): a bare rclpy echo node (``rclpy.spin`` like the node, same QoS) that
-receives the Float64 and publishes a StateSpaceModel built once from the same grid (same array
-sizes, names and modes), with only ``mach`` and the stamp changed.  Node and echo both run for the
-whole benchmark on their own topics; each measurement runs on one while the other idles, node and
-echo alternating, so both see the same machine load.
+does the least an rclpy node can per update: raw subscription (the Float64 read from its CDR),
+one StateSpaceModel of the node's sizes (same grid, names and modes) serialised once, and per
+input ``mach`` and the stamp written into those bytes and the bytes published.  Node and echo both
+run for the whole benchmark on their own topics; each measurement runs on one while the other
+idles, node and echo alternating, so both see the same machine load.
 
 Measured:
 
-* latency p50/p99 at 100 Hz input, and the CPU share of the process under test (utime + stime from
-  /proc/<pid>/stat over the window, in % of one core);
+* latency p50/p99 at 100 Hz input (to the callback, and to the reader), and the CPU share of the
+  process under test (utime + stime from /proc/<pid>/stat over the window, in % of one core);
 * the highest input rate held for a whole window (``--window``; 30 s, 3 s with ``--quick``) from the
   steps of ``--rates``: held when the publisher achieved >= 97 % of the rate, >= 99 % of the
   inputs came back as models (the node's input is keep-last 10, so an overloaded node skips inputs
@@ -34,11 +44,13 @@ Measured:
 * VmRSS (/proc/<pid>/status) before and after ``--updates`` updates (100,000; 10,000 with
   ``--quick``) at ``--rss-rate`` Hz (capped at the highest rate the node held);
 * compute per update, in this process on the same grid: ``ModelServer.update`` + ``mode_summary`` +
-  ``model_to_msg`` (what the node does beyond the echo), and the node's whole Mach callback
-  (``ModelServerNode._on_mach``, including the publish, with no subscriber matched).
+  ``ModelSerializer.encode`` (what the node does beyond the echo), and the node's whole Mach callback
+  (``ModelServerNode._on_mach_raw``, including the publish, with no subscriber matched), back to back
+  and with 10 ms of idle time before each call (as at 100 Hz input: on a shared machine the caches
+  and predictors of an idle core go cold, and the same code takes several times longer).
 
-Goals (from the issue): p99 < 2 ms at 100 Hz; compute per update < 10 % of the latency (p50 of
-compute vs p50 of latency, both at 100 Hz); RSS growth < 2 MB over the updates.
+Goals (from the issue): p99 < 2 ms at 100 Hz (judged on both latencies); compute per update < 10 %
+of the latency (p50 of compute vs p50 of latency, both at 100 Hz); RSS growth < 2 MB over the updates.
 
 Run (2 free cores make the figures meaningful; they are noisy on a shared machine):
     source scripts/ros_env.sh && .venv/bin/python bench/bench_node.py --quick     # 2-3 minutes
@@ -448,7 +460,9 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
         # with a new input pending, as under continuous input).
         reps = max(1, n // 20)
         for timer in node.timers:
-            key = f"timer {timer.callback.__name__} ({1e9 / timer.timer_period_ns:g} Hz)"
+            one_shot = timer is node.response_timer
+            period = "one-shot after an input" if one_shot else f"{1e9 / timer.timer_period_ns:g} Hz"
+            key = f"timer {timer.callback.__name__} ({period})"
             out[key] = np.empty(reps)
             for i in range(reps):
                 node.response_dirty = True
