@@ -52,6 +52,11 @@ Measured:
 Goals (from the issue): p99 < 2 ms at 100 Hz (judged on both latencies); compute per update < 10 %
 of the latency (p50 of compute vs p50 of latency, both at 100 Hz); RSS growth < 2 MB over the updates.
 
+``--cpu-latency-us 0`` measures the machine as a latency-critical target is set up: a PM QoS
+CPU-latency request (what cyclictest and tuned's latency-performance profile do) keeps idle cores
+out of deep idle states, which on these VMs (cpuidle haltpoll) is what makes code run several times
+slower after 10 ms of idle.  It costs CPU (idle cores poll) and applies to the whole machine.
+
 Run (2 free cores make the figures meaningful; they are noisy on a shared machine):
     source scripts/ros_env.sh && .venv/bin/python bench/bench_node.py --quick     # 2-3 minutes
     source scripts/ros_env.sh && .venv/bin/python bench/bench_node.py             # 10-25 minutes
@@ -485,6 +490,18 @@ def build_grid(tmp: Path) -> Path:
     return grid
 
 
+def hold_cpu_latency(us: int) -> int:
+    """Open /dev/cpu_dma_latency and write ``us``: the kernel keeps the request while the fd stays open."""
+    if us < 0:
+        raise SystemExit(f"bench: --cpu-latency-us {us} must be >= 0")
+    try:
+        fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+        os.write(fd, struct.pack("i", us))
+    except OSError as exc:
+        raise SystemExit(f"bench: cannot hold a CPU-latency request ({exc}); it needs root") from None
+    return fd
+
+
 def verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
@@ -558,6 +575,10 @@ def main() -> int:
     ap.add_argument("--window", type=float, help="seconds per rate (default 30, 3 with --quick)")
     ap.add_argument("--updates", type=int, help="updates for the RSS figure (default 100000, 10000 with --quick)")
     ap.add_argument("--rss-rate", type=float, default=1000.0, help="input rate of the RSS run (Hz)")
+    ap.add_argument("--cpu-latency-us", type=int, metavar="US",
+                    help="hold a PM QoS CPU-latency request of US microseconds (/dev/cpu_dma_latency, needs root) "
+                         "for the whole run: idle cores then stay in shallow idle states, as on a tuned real-time "
+                         "target; applies to every process of the machine, node and echo alike")
     args = ap.parse_args()
     if args.role == "echo":
         return role_echo(str(args.grid))
@@ -576,11 +597,13 @@ def main() -> int:
         rates.insert(0, 100.0)
     domain = args.domain_id if args.domain_id is not None else rosenv.claim_domain_id()
     env = rosenv.ros_env(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    qos_fd = hold_cpu_latency(args.cpu_latency_us) if args.cpu_latency_us is not None else None
     with tempfile.TemporaryDirectory(prefix="bench_node_") as tmpdir:
         tmp = Path(tmpdir)
         grid = args.grid or build_grid(tmp)
         print(f"grid {grid}, ROS_DOMAIN_ID {domain}, windows {window:g} s, {updates} updates for RSS, "
-              f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}", flush=True)
+              f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, PM QoS CPU latency "
+              f"{'not requested' if qos_fd is None else f'{args.cpu_latency_us} us (held)'}", flush=True)
         comp = measure_compute(grid, domain, 2000 if args.quick else 20000)
         bench = Bench(grid, env, tmp)
         try:
