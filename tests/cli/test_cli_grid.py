@@ -92,3 +92,37 @@ def test_flutter_text_output_names_speed_frequency_and_mode(capsys: pytest.Captu
     assert abs(float(lines["flutter_speed"]) - 137.0) < 1.5
     assert abs(float(lines["flutter_frequency"]) - 70.0) < 1.5
     assert lines["mode_label"] == "torsion 1"
+
+
+def test_stations_go_from_the_model_set_file_into_the_grid(tmp_path: Path, smooth_set) -> None:
+    ms, _ = smooth_set(p=10, m=5, unstable_mode=True)
+    with_st, without = tmp_path / "with.npz", tmp_path / "without.npz"
+    stations = {"s1": 2.0, "tip": 10.5}
+    save_model_set(ms, with_st, stations=stations)
+    save_model_set(ms, without)
+    for src, want in ((with_st, stations), (without, None)):
+        out = tmp_path / f"grid_{src.stem}.npz"
+        assert main(["build", str(src), "--delta", "0.5", "--modes", "3", "-o", str(out), "--quiet"]) == 0
+        assert load_grid(out).provenance.get("station_positions") == want
+
+
+def test_generate_records_the_preset_stations(tmp_path: Path) -> None:
+    from lpv_model_server.io import load_stations
+    from lpv_model_server.physics import load_wing
+
+    out = tmp_path / "models.npz"
+    assert main(["generate", "--preset", "gtm-like", "-o", str(out), "--quiet"]) == 0
+    cfg = load_wing("gtm-like")
+    got = load_stations(out)
+    # The preset's sensor span fractions times its semi-span, root to tip; the names are the
+    # <s> of the outputs bend_<s> ... (the station with span fraction 1 is "tip").
+    assert list(got.values()) == [f * cfg.semi_span for f in cfg.sensors]
+    assert list(got)[-1] == "tip" and len(got) == len(cfg.sensors)
+    outputs = load_model_set_names(out)
+    assert all(f"bend_{s}" in outputs and f"torsion_rate_{s}" in outputs for s in got)
+
+
+def load_model_set_names(path: Path) -> tuple[str, ...]:
+    from lpv_model_server.io import load_model_set
+
+    return load_model_set(path)[0].output_names

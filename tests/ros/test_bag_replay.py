@@ -30,6 +30,7 @@ from replay_expect import CLAMPED, HELD, expect
 
 from lpv_model_server.flight_profiles import FAULTS, PROFILES, START_NS, flight_profile
 from lpv_model_server.io import grid_id, load_grid
+from lpv_model_server.physics import load_wing
 from lpv_model_server.ros.bagio import bag_info, read_messages
 from lpv_model_server.ros.replay import replay
 from lpv_model_server.serving import tip_response
@@ -42,6 +43,9 @@ LPV_GRID = rosenv.ROOT / ".venv" / "bin" / "lpv-grid"
 NODE = {"deadband": 0.0005, "staleness_timeout": 1.0, "stuck_timeout": 1.0, "qos_depth": 1000,
         "excitation": "gust", "response_horizon": 2.0, "response_dt": 0.01, "out_of_envelope": "clamp"}
 # Playback speed per bag: real time where time matters (stale and stuck detection), faster elsewhere.
+# The gtm-like preset's five sensor stations (span fractions 0.2 ... 1.0 of its semi-span).
+_WING = load_wing("gtm-like")
+STATIONS = {("tip" if f == 1.0 else f"s{k + 1}"): f * _WING.semi_span for k, f in enumerate(_WING.sensors)}
 RATES = {"cruise_m055": 4.0, "cruise_m065": 4.0, "cruise_m074": 4.0, "accel_climb": 2.0, "faulty_air_data": 1.0}
 
 
@@ -120,6 +124,9 @@ def test_replay_through_the_node(name: str, default_grid: Path, tmp_path: Path, 
                              dt=NODE["response_dt"])
         shape = (len(r.station_names), len(r.time))
         assert list(r.station_names) == list(ref_r.stations)
+        # Positions from the preset's sensor span fractions times its semi-span, carried through the
+        # model-set file (lpv-grid generate) and the grid file (lpv-grid build).
+        assert list(r.station_positions) == [STATIONS[s] for s in r.station_names]
         for field, want in (("bending", ref_r.bending), ("bending_rate", ref_r.bending_rate),
                             ("torsion", ref_r.torsion), ("torsion_rate", ref_r.torsion_rate)):
             got = np.asarray(getattr(r, field)).reshape(shape)

@@ -164,3 +164,23 @@ def test_node_serves_through_the_serializer(ros_context: Any, tmp_path: Path) ->
         assert node.latest.scheduled.parameter == 0.61
     finally:
         node.destroy_node()
+
+
+def test_node_reads_station_positions_from_the_grid(ros_context: Any, tmp_path: Path) -> None:
+    # Valid positions are taken as they are; anything else is ignored with a warning (the responses
+    # then carry no positions), never a crash.
+    from rclpy.parameter import Parameter
+
+    from lpv_model_server.io import save_grid
+    from lpv_model_server.ros.node import ModelServerNode
+
+    base = _grid(1, 0)
+    for given, want in (({"s1": 1.5, "tip": 12}, {"s1": 1.5, "tip": 12.0}), ({"s1": -1.0}, {}),
+                        ("not a mapping", {}), ({"s1": True}, {})):
+        path = tmp_path / "grid.npz"
+        save_grid(LpvGrid(base.models, base.modes, {**base.provenance, "station_positions": given}), path)
+        node = ModelServerNode(context=ros_context, parameter_overrides=[Parameter("grid_file", value=str(path))])
+        try:
+            assert node.stations == want
+        finally:
+            node.destroy_node()

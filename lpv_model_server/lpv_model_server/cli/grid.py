@@ -94,27 +94,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _generate(args: argparse.Namespace) -> int:
     from ..io import save_model_set
-    from ..physics import generate_model_set, load_wing
+    from ..physics import generate_model_set, load_wing, station_positions
 
     prog = Progress(quiet=args.quiet)
     cfg = load_wing(args.preset)
     ms = generate_model_set(cfg)
-    save_model_set(ms, args.output, mat_version=args.mat_version)
+    save_model_set(ms, args.output, mat_version=args.mat_version, stations=station_positions(cfg))
     prog.note(f"wrote {args.output}: {len(ms)} models, {ms[0].n_states} states, "
               f"{ms.parameter_name} {ms.parameter[0]:g}..{ms.parameter[-1]:g}")
     return EXIT_OK
 
 
 def _build(args: argparse.Namespace) -> int:
-    from ..io import load_model_set, model_set_hash, save_grid
+    from ..io import load_model_set, load_stations, model_set_hash, save_grid
     from ..pipeline import build_grid, summary
+    from ..schedule import LpvGrid
 
     prog = Progress(quiet=args.quiet)
     ms = load_model_set(args.models)
+    stations = load_stations(args.models)
     result = build_grid(ms, norm=args.norm, delta=args.delta, criterion=args.criterion, n_modes=args.modes,
                         energy=args.energy, sigma=args.sigma, strategy=args.strategy, variant=args.cmca_variant,
                         source_hash=model_set_hash(ms), progress=prog)
-    gid = save_grid(result.grid, args.output)
+    grid = result.grid
+    if stations:
+        # Carried to the node, whose wing-tip responses give each station's position.
+        grid = LpvGrid(grid.models, grid.modes, {**grid.provenance, "station_positions": stations})
+    gid = save_grid(grid, args.output)
     if args.json:
         write_json(args.json, summary(result, grid_id=gid))
     red = result.reduction

@@ -18,6 +18,9 @@ name                    content                                                 
 ``stack_axis``          ``"first"`` or ``"last"``: where the grid index is         no
 ``parameter_name``      name of the scheduling parameter (``"mach"`` if absent)    no
 ``index_base``          ``.mat`` only: 1 (default) or 0, the base of rigid_states  no
+``station_names``       sensor stations (the ``<s>`` of outputs ``bend_<s>`` ...)  no
+``station_positions``   their spanwise positions from the wing root (m), one per   no
+                        station name (both or neither); see :func:`load_stations`
 ======================  =========================================================  =========
 
 Stack order
@@ -47,6 +50,7 @@ naming the file and the problem.  Loading never unpickles.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from typing import Any, Literal
@@ -60,13 +64,14 @@ from .atomic import atomic_output
 from .matlab_files import MatOutput, MatValue, Unreadable, read_mat, write_mat_v5, write_mat_v73
 from .npz_container import check_readable, read_npz, write_npz
 
-__all__ = ["StackAxis", "load_model_set", "save_model_set"]
+__all__ = ["StackAxis", "load_model_set", "load_stations", "save_model_set"]
 
 StackAxis = Literal["auto", "first", "last"]
 _AXES = ("first", "last")
 _STACKS = ("A", "B", "C", "D", "E")
 _NAME_KEYS = ("state_names", "input_names", "disturbance_names", "output_names")
-VARIABLES = (*_STACKS, "mach", "rigid_states", *_NAME_KEYS, "stack_axis", "parameter_name", "index_base")
+VARIABLES = (*_STACKS, "mach", "rigid_states", *_NAME_KEYS, "stack_axis", "parameter_name", "index_base",
+             "station_names", "station_positions")
 _AXIS_TEXT = {"first": "grid index first, (p, rows, cols)", "last": "grid index last, MATLAB's (rows, cols, p)"}
 
 Raw = Mapping[str, "MatValue | Unreadable"]
@@ -345,8 +350,50 @@ def load_model_set(path: str | os.PathLike[str], *, stack_axis: StackAxis = "aut
     return _assemble(name, read_mat(name, VARIABLES), stack_axis, "last", 1)
 
 
+def _raw_variables(path: str) -> Raw:
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in (".npz", ".mat"):
+        check_readable(path)
+        raise ModelFileError(path, f"unsupported model-set file type {suffix or '(no suffix)'!r}: "
+                                   "expected .npz or .mat")
+    return _npz_variables(path) if suffix == ".npz" else read_mat(path, VARIABLES)
+
+
+def load_stations(path: str | os.PathLike[str]) -> dict[str, float]:
+    """The sensor stations of a model-set file: name -> spanwise position from the root (m).
+
+    Empty when the file has neither ``station_names`` nor ``station_positions``.
+
+    Raises
+    ------
+    ModelFileError
+        If the file cannot be read, or only one of the two variables is present, their lengths
+        differ, a name repeats or is empty, or a position is not a finite number >= 0.
+    """
+    name = os.fspath(path)
+    raw = _raw_variables(name)
+    names = _text(name, raw, "station_names")
+    pos = _numeric(name, raw, "station_positions")
+    if names is None and pos is None:
+        return {}
+    if names is None or pos is None:
+        have, lack = ("station_names", "station_positions") if pos is None else ("station_positions", "station_names")
+        raise ModelFileError(name, f"variable {have!r} is present but {lack!r} is not: give both or neither")
+    values = _vector(name, "station_positions", pos)
+    if len(values) != len(names):
+        raise ModelFileError(name, f"{len(names)} station names but {len(values)} station positions")
+    if len(set(names)) != len(names) or not all(names):
+        raise ModelFileError(name, f"station names must be distinct and non-empty, got {names}")
+    bad = [f"{n}={v!r}" for n, v in zip(names, values.tolist(), strict=True) if not (math.isfinite(v) and v >= 0)]
+    if bad:
+        raise ModelFileError(name, "station positions must be finite numbers >= 0 (m from the root): "
+                                   + ", ".join(bad))
+    return dict(zip(names, values.tolist(), strict=True))
+
+
 # ------------------------------------------------------------------------------------- writing
-def _variables(model_set: ModelSet, axis: str, matlab: bool) -> dict[str, MatOutput]:
+def _variables(model_set: ModelSet, axis: str, matlab: bool,
+               stations: Mapping[str, float] | None = None) -> dict[str, MatOutput]:
     m0 = model_set[0]
     out: dict[str, MatOutput] = {}
     stacks = {"A": model_set.a, "B": model_set.b, "C": model_set.c, "D": model_set.d}
@@ -365,6 +412,12 @@ def _variables(model_set: ModelSet, axis: str, matlab: bool) -> dict[str, MatOut
         out["rigid_states"] = (rigid + 1).astype(np.float64).reshape(1, -1) if matlab else rigid
     out["stack_axis"] = axis
     out["parameter_name"] = model_set.parameter_name
+    if stations:
+        pos = np.array([float(v) for v in stations.values()], dtype=np.float64)
+        if not np.all(np.isfinite(pos) & (pos >= 0)) or not all(stations):
+            raise ValueError(f"station positions must be finite numbers >= 0 under non-empty names: {dict(stations)}")
+        out["station_names"] = list(stations)
+        out["station_positions"] = pos.reshape(1, -1) if matlab else pos
     return out
 
 
@@ -382,7 +435,7 @@ def _npz_arrays(variables: Mapping[str, MatOutput]) -> dict[str, NDArray[Any]]:
 
 def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
                    stack_axis: Literal["first", "last"] | None = None,
-                   mat_version: Literal["5", "7.3"] = "5") -> None:
+                   mat_version: Literal["5", "7.3"] = "5", stations: Mapping[str, float] | None = None) -> None:
     """Write a model set as ``.npz`` or MATLAB ``.mat`` (chosen by the suffix), atomically.
 
     Parameters
@@ -399,6 +452,9 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
     mat_version : {"5", "7.3"}, keyword-only
         MAT-file version for ``.mat``: v5 (readable by MATLAB, Octave and
         scipy) or v7.3 (HDF5).
+    stations : mapping of str to float, keyword-only
+        Sensor stations, name -> spanwise position from the root (m), written as
+        ``station_names`` and ``station_positions`` (read back by :func:`load_stations`).
 
     Notes
     -----
@@ -425,7 +481,7 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
         raise ValueError(f"stack_axis={stack_axis!r}; expected 'first' or 'last'")
     if mat_version not in ("5", "7.3"):
         raise ValueError(f"mat_version={mat_version!r}; expected '5' or '7.3'")
-    variables = _variables(model_set, axis, matlab=suffix == ".mat")
+    variables = _variables(model_set, axis, matlab=suffix == ".mat", stations=stations)
     try:
         with atomic_output(name) as tmp:
             if suffix == ".npz":

@@ -15,7 +15,7 @@ from .analysis import TrackedModes, track_modes
 from .beam import BeamModel, build_beam
 from .config import AircraftConfig, Distribution, FlapConfig, LumpedMass, WingConfig, list_presets, load_wing
 from .flutter import FlutterResult, flutter_analysis
-from .generator import build_model, generate_model_set
+from .generator import build_model, generate_model_set, station_positions
 
 __all__ = [
     "AircraftConfig",
@@ -32,5 +32,6 @@ __all__ = [
     "generate_model_set",
     "list_presets",
     "load_wing",
+    "station_positions",
     "track_modes",
 ]

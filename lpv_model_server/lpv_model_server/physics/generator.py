@@ -49,7 +49,7 @@ from .aero import JONES_A, JONES_B, atmosphere, flap_effectiveness, lift_slope
 from .beam import BeamModel, build_beam
 from .config import WingConfig
 
-__all__ = ["WingAssembly", "assemble", "build_model", "generate_model_set", "signal_names"]
+__all__ = ["WingAssembly", "assemble", "build_model", "generate_model_set", "signal_names", "station_positions"]
 
 FloatArray = NDArray[np.float64]
 
@@ -141,6 +141,15 @@ def assemble(cfg: WingConfig, n_modes: int | None = None) -> WingAssembly:
     )
 
 
+def station_positions(cfg: WingConfig) -> dict[str, float]:
+    """Name and spanwise position from the root (m) of each sensor station, root to tip.
+
+    The names are the ones in the output names (``bend_<name>`` ...): ``s1``, ``s2``, ... and
+    ``tip`` for the station at the tip (span fraction 1).
+    """
+    return {("tip" if s == 1.0 else f"s{k + 1}"): float(s) * float(cfg.semi_span) for k, s in enumerate(cfg.sensors)}
+
+
 def signal_names(asm: WingAssembly) -> tuple[list[str], list[str], list[str], list[str]]:
     """State, input, disturbance and output names of the models of ``asm``."""
     labels = [lab.replace(" ", "") for lab in asm.beam.labels]
@@ -150,7 +159,7 @@ def signal_names(asm: WingAssembly) -> tuple[list[str], list[str], list[str], li
     if asm.config.unsteady:
         for i in (1, 2):
             states += [f"lag{i}_strip{j + 1}" for j in range(asm.n_strips)]
-    stations = [("tip" if s == 1.0 else f"s{k + 1}") for k, s in enumerate(asm.config.sensors)]
+    stations = list(station_positions(asm.config))
     outputs = [f"bend_{s}" for s in stations] + [f"torsion_{s}" for s in stations]
     outputs += [f"bend_rate_{s}" for s in stations] + [f"torsion_rate_{s}" for s in stations]
     outputs += ["alpha", "q"]

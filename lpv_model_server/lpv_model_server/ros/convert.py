@@ -5,6 +5,7 @@ from __future__ import annotations
 import array
 import json
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -87,8 +88,13 @@ def grid_info_msg(grid: LpvGrid, grid_id: str) -> GridInfo:
 
 
 def response_to_msg(resp: TipResponse, *, mach: float, excitation: str, dt: float,
-                    stamp: Time | None = None) -> WingTipResponse:
-    """WingTipResponse (station-major, row-major arrays) from a computed response."""
+                    stamp: Time | None = None, stations: Mapping[str, float] | None = None) -> WingTipResponse:
+    """WingTipResponse (station-major, row-major arrays) from a computed response.
+
+    ``stations`` (name -> spanwise position from the root, m; a grid's
+    ``provenance["station_positions"]``) fills ``station_positions`` when it names every station
+    of the response; otherwise that field stays empty.
+    """
     for name in ("bending", "bending_rate", "torsion", "torsion_rate"):
         if not np.all(np.isfinite(getattr(resp, name))):
             raise ValueError(f"non-finite {name} response: refusing to build a message")
@@ -100,7 +106,10 @@ def response_to_msg(resp: TipResponse, *, mach: float, excitation: str, dt: floa
     msg.dt = float(dt)
     msg.time = _flat(resp.time)
     msg.station_names = list(resp.stations)
-    msg.station_positions = []
+    if stations and all(name in stations for name in resp.stations):
+        msg.station_positions = [float(stations[name]) for name in resp.stations]
+    else:
+        msg.station_positions = []
     msg.bending, msg.bending_rate = _flat(resp.bending), _flat(resp.bending_rate)
     msg.torsion, msg.torsion_rate = _flat(resp.torsion), _flat(resp.torsion_rate)
     return msg

@@ -114,6 +114,7 @@ class ModelServerNode(Node):
         self.pub_info = self.create_publisher(GridInfo, "lpv/grid_info", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.wire = self._model_serializer(StateSpaceModel)
+        self.stations = self._stations()
         # Raw: the callback reads the one float64 of the CDR (after the 4-byte encapsulation
         # header) instead of having a Float64 object built for it.
         self.create_subscription(Float64, self.get_parameter("mach_topic").value, self._on_mach_raw, qos, raw=True)
@@ -187,6 +188,18 @@ class ModelServerNode(Node):
         elif not on and self.rate_timer is not None:
             self.destroy_timer(self.rate_timer)
             self.rate_timer = None
+
+    def _stations(self) -> dict[str, float]:
+        """Station positions (m from the root) recorded in the grid file by lpv-grid build, if any."""
+        raw = self.grid.provenance.get("station_positions", {})
+        ok = isinstance(raw, dict) and all(isinstance(k, str) and isinstance(v, (int, float)) and
+                                           not isinstance(v, bool) and math.isfinite(v) and v >= 0
+                                           for k, v in raw.items())
+        if not ok:
+            self.get_logger().warning(f"ignoring the grid's station_positions {raw!r}: expected a mapping of "
+                                      "station names to positions >= 0 (m)")
+            return {}
+        return {str(k): float(v) for k, v in raw.items()}
 
     def _model_serializer(self, msg_type: Any) -> ModelSerializer | None:
         """The pre-serialised model path, if rclpy reads its bytes back to model_to_msg's messages."""
@@ -289,7 +302,7 @@ class ModelServerNode(Node):
         resp = tip_response(self.latest.scheduled, excitation=exc, dt=dt,
                             horizon=float(self.get_parameter("response_horizon").value))
         self.pub_resp.publish(response_to_msg(resp, mach=self.latest.scheduled.parameter, excitation=exc, dt=dt,
-                                              stamp=self.get_clock().now().to_msg()))
+                                              stamp=self.get_clock().now().to_msg(), stations=self.stations))
 
     def _on_get_model(self, request: GetModel.Request, response: GetModel.Response) -> GetModel.Response:
         mach = float(request.mach)
