@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 40538020811
+    nanoseconds: 40513443405
   files:
   - duration:
-      nanoseconds: 40538020811
-    message_count: 4159
+      nanoseconds: 40513443405
+    message_count: 4156
     path: node_accel_climb.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797275767107167445
-  message_count: 4159
+      nanoseconds_since_epoch: 1797284619222536884
+  message_count: 4156
   relative_file_paths:
   - node_accel_climb.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797275767107167445
+    nanoseconds_since_epoch: 1797284619222536884
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 4000
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: lpv_msgs/msg/StateSpaceModel
       type_description_hash: 
         RIHS01_35be937ca83d7ba5a8a0689c3e2facb8b841064019ba6a6a673b27e2d929a527
-  - message_count: 41
+  - message_count: 40
     topic_metadata:
       name: /lpv/wing_tip_response
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: lpv_msgs/msg/WingTipResponse
       type_description_hash: 
         RIHS01_21d65a618a69f5691a56335f1f778ce6a754da4f81194c1ddc43e37dc3ffbc89
-  - message_count: 44
+  - message_count: 42
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:

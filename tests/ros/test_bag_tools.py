@@ -42,7 +42,12 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Relia
 
 
 class Endpoints:
-    """A node of the test with an executor; raw subscriptions collect (arrival time, bytes)."""
+    """A node of the test with an executor; raw subscriptions collect (arrival time, bytes).
+
+    The arrival time is the sample's reception by the DDS reader (MessageInfo
+    ``received_timestamp``, system clock, in s), not the callback's start: a test process that is
+    slow to spin (a loaded machine) then does not bunch the arrivals it measures.
+    """
 
     def __init__(self, context: Any) -> None:
         self.node = rclpy.create_node("lpv_bag_test", context=context)
@@ -52,8 +57,10 @@ class Endpoints:
 
     def subscribe(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE) -> Any:
         got = self.received.setdefault(topic, [])
-        return self.node.create_subscription(msg_type, topic, lambda data: got.append((time.monotonic(), data)), qos,
-                                             raw=True)
+        def on_data(data: bytes, info: dict[str, int]) -> None:
+            got.append((info["received_timestamp"] * 1e-9, data))
+
+        return self.node.create_subscription(msg_type, topic, on_data, qos, raw=True)
 
     def spin_until(self, done: Callable[[], bool], what: str, timeout: float = TIMEOUT) -> None:
         deadline = time.monotonic() + timeout

@@ -181,8 +181,9 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
     note : callable(str), optional
         Receives one-line status messages.
 
-    Each message is published at ``t0 + (t - t_ref) / rate`` (``t0``: the start of the pass,
-    ``t_ref``: the first selected message's timestamp plus ``start_offset``); a message that is
+    Each message is published at ``t0 + (t - t_ref) / rate`` (``t0``: when the pass's first
+    message to publish has been read, ``t_ref``: the first selected message's timestamp plus
+    ``start_offset``); a message that is
     late is published at once, so a backwards or repeated timestamp never waits.  Each topic is
     published with :attr:`~.bagio.BagTopic.qos` (the recorded profile, or reliable / volatile /
     keep-last 10), the type imported by name from its rclpy message package.
@@ -215,7 +216,10 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
                 return PlayResult(published, True, ())
         while not stop.is_set():
             done = in_pass = 0
-            t0 = time.monotonic()
+            # The clock starts at the first message to publish, once the bag is open and its first
+            # chunk read: started before, that set-up time made the first messages late, and they
+            # went out in a burst.
+            t0: float | None = None
             ref: int | None = None
             shown = 0.0
             for msg in read_messages(path, names):
@@ -224,6 +228,8 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
                     ref = msg.timestamp_ns + offset_ns
                 if msg.timestamp_ns < ref:
                     continue
+                if t0 is None:
+                    t0 = time.monotonic()
                 delay = t0 + (msg.timestamp_ns - ref) / 1e9 / rate - time.monotonic()
                 if delay > 0 and stop.wait(delay):
                     break
