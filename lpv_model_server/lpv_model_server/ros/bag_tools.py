@@ -282,17 +282,24 @@ class _Recorder:
         self.stop = stop
         self.on_message = on_message
         self.subscriptions: dict[str, Any] = {}
+        self.pending: dict[str, tuple[Any, Any]] = {}
         self.publishers_seen: dict[str, int] = {}
         self.count = 0
 
-    def add(self, name: str, msgtype: str) -> None:
+    def add(self, name: str, msgtype: str, *, subscribe: bool = True) -> None:
+        """Add the topic to the bag and (unless ``subscribe`` is false: :meth:`subscribe` later) subscribe."""
         infos = self.ros.node.get_publishers_info_by_topic(name)
         offers = [_offered(i.qos_profile) for i in infos]
         self.writer.add_topic(name, msgtype, offers)
-        cls = message_class(msgtype)
-        self.subscriptions[name] = self.ros.node.create_subscription(
-            cls, name, lambda data, topic=name: self._received(topic, data), _request(offers), raw=True)
+        self.pending[name] = (message_class(msgtype), _request(offers))
         self.publishers_seen[name] = len(infos)
+        if subscribe:
+            self.subscribe(name)
+
+    def subscribe(self, name: str) -> None:
+        cls, qos = self.pending.pop(name)
+        self.subscriptions[name] = self.ros.node.create_subscription(
+            cls, name, lambda data, topic=name: self._received(topic, data), qos, raw=True)
 
     def _received(self, topic: str, data: bytes) -> None:
         if self.max_messages is not None and self.count >= self.max_messages:
@@ -359,7 +366,7 @@ def record(path: str | Path, topics: Sequence[str] = (), *, all_topics: bool = F
            flush_interval: float = 1.0, stop: threading.Event | None = None,
            ready: Callable[[list[str]], None] | None = None, progress: Callable[[int], None] | None = None,
            on_message: Callable[[str, bytes], None] | None = None,
-           note: Callable[[str], None] | None = None) -> RecordResult:
+           note: Callable[[str], None] | None = None, subscribe_last: Sequence[str] = ()) -> RecordResult:
     """Record topics into a new bag (MCAP, metadata version 9) until stopped.
 
     Parameters
@@ -392,6 +399,10 @@ def record(path: str | Path, topics: Sequence[str] = (), *, all_topics: bool = F
         ``stop``.
     note : callable(str), optional
         Receives one-line status messages.
+    subscribe_last : sequence of str
+        Topics subscribed only once every other subscription has matched its publishers.  A
+        publisher that starts when it sees this recorder's subscription (``lpv-bag play
+        --wait-for-subscribers``) then cannot start before the other topics are recorded.
 
     Each topic is subscribed with a QoS compatible with all its publishers (reliable if all are,
     transient-local if all are, so latched messages are recorded) and raw, so messages are
@@ -424,13 +435,18 @@ def record(path: str | Path, topics: Sequence[str] = (), *, all_topics: bool = F
         writer = BagWriter(bag, overwrite=overwrite)
         recorder = _Recorder(ros, writer, max_messages, stop, on_message)
         for name, msgtype in found.items():
-            recorder.add(name, msgtype)
+            recorder.add(name, msgtype, subscribe=name not in subscribe_last)
         deadline = time.monotonic() + discovery_timeout
-        while not recorder.matched() and not stop.is_set():
-            if time.monotonic() > deadline:
-                say("warning: not every subscription has matched its publishers yet")
-                break
-            ros.executor.spin_once(timeout_sec=_POLL)
+        # Two rounds: the subscriptions of subscribe_last only once all others have matched.
+        for late in (False, True):
+            if late:
+                for name in [n for n in subscribe_last if n in recorder.pending]:
+                    recorder.subscribe(name)
+            while not recorder.matched() and not stop.is_set():
+                if time.monotonic() > deadline:
+                    say("warning: not every subscription has matched its publishers yet")
+                    break
+                ros.executor.spin_once(timeout_sec=_POLL)
         if ready is not None:
             ready(list(recorder.subscriptions))
         on_disk = [0]

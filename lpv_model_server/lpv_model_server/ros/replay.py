@@ -149,8 +149,12 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
 
     def run_recorder() -> None:
         try:
+            # The input subscribed last: the player starts on seeing it, and by then every output
+            # subscription has matched the node's publishers (the first event diagnostic follows
+            # the first input at once and must not be missed).
             state["result"] = record(output, topics, overwrite=overwrite, discovery_timeout=timeout, stop=stop,
-                                     ready=lambda _names: recorder_ready.set(), on_message=watch, note=say)
+                                     ready=lambda _names: recorder_ready.set(), on_message=watch, note=say,
+                                     subscribe_last=(topic,))
         except BaseException as exc:  # reported by the caller's thread
             state["error"] = exc
             recorder_ready.set()
