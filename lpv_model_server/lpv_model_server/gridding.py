@@ -402,20 +402,25 @@ class _Interpolant:
         if not todo:
             return out
         # Exact values where they decide: possibly above delta, or possibly the largest.
-        ii, jj, kk, owner = [], [], [], []
-        for n, ((i, k), order, e2, sl) in enumerate(todo):
-            need = (e2 + sl > d2) | (e2 + sl >= np.max(e2 - sl))
-            pick = order[need]
-            ii.append(np.full(pick.size, i, dtype=np.intp))
-            jj.append(pick)
-            kk.append(np.full(pick.size, k, dtype=np.intp))
-            owner.append(np.full(pick.size, n, dtype=np.intp))
-        own = np.concatenate(owner)
-        err = self(np.concatenate(ii), np.concatenate(jj), np.concatenate(kk))
+        err, own = self._batched([(i, k, order[(e2 + sl > d2) | (e2 + sl >= np.max(e2 - sl))])
+                                  for (i, k), order, e2, sl in todo])
         for n, (key, _order, _e2, _sl) in enumerate(todo):
             w = float(np.max(err[own == n]))
             out[key] = (not w > delta, w)
         return out
+
+    def _batched(self, requests: Sequence[tuple[int, int, NDArray[np.intp]]]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """Exact errors of several spans' points in one call: ``requests`` are ``(i, k, points)``.
+
+        Returns the errors, concatenated in request order, and for each the index of its request.
+        """
+        sizes = [pts.size for _, _, pts in requests]
+        ii = np.repeat(np.array([i for i, _, _ in requests], dtype=np.intp), sizes)
+        kk = np.repeat(np.array([k for _, k, _ in requests], dtype=np.intp), sizes)
+        jj = np.concatenate([pts for _, _, pts in requests]).astype(np.intp, copy=False)
+        own = np.repeat(np.arange(len(requests), dtype=np.intp), sizes)
+        return self(ii, jj, kk), own
 
     def _admissible_exact(self, spans: Sequence[tuple[int, int]],
                           delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
@@ -438,15 +443,7 @@ class _Interpolant:
             worst[(i, k)] = -np.inf
         lo, size = 0, 1
         while alive:
-            ii, jj, kk, owner = [], [], [], []
-            for n, ((i, k), order) in enumerate(alive):
-                chunk = order[lo:lo + size]
-                ii.append(np.full(chunk.size, i, dtype=np.intp))
-                jj.append(chunk)
-                kk.append(np.full(chunk.size, k, dtype=np.intp))
-                owner.append(np.full(chunk.size, n, dtype=np.intp))
-            own = np.concatenate(owner)
-            err = self(np.concatenate(ii), np.concatenate(jj), np.concatenate(kk))
+            err, own = self._batched([(i, k, order[lo:lo + size]) for (i, k), order in alive])
             still = []
             for n, (key, order) in enumerate(alive):
                 w = max(worst[key], float(np.max(err[own == n])))

@@ -42,8 +42,6 @@ __all__ = ["build_parser", "main"]
 READY_LINE = "recording {n} topics: {topics}"
 
 
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lpv-bag`` (all verbs)."""
     common = common_options()

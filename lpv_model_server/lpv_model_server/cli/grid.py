@@ -30,8 +30,6 @@ def _fraction(text: str) -> float:
     return val
 
 
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lpv-grid`` (all verbs)."""
     common = common_options()

@@ -312,6 +312,15 @@ def _assemble(path: str, raw: Raw, stack_axis: StackAxis, default_axis: str, def
         raise ModelFileError(path, f"inconsistent model set: {exc}") from None
 
 
+def _raw_variables(path: str) -> Raw:
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in (".npz", ".mat"):
+        check_readable(path)
+        raise ModelFileError(path, f"unsupported model-set file type {suffix or '(no suffix)'!r}: "
+                                   "expected .npz or .mat")
+    return _npz_variables(path) if suffix == ".npz" else read_mat(path, VARIABLES)
+
+
 def load_model_set(path: str | os.PathLike[str], *, stack_axis: StackAxis = "auto") -> ModelSet:
     """Load a model set from an ``.npz`` or ``.mat`` (v5/v7 or v7.3) file.
 
@@ -340,23 +349,10 @@ def load_model_set(path: str | os.PathLike[str], *, stack_axis: StackAxis = "aut
         If ``stack_axis`` is not one of the allowed values.
     """
     name = os.fspath(path)
-    suffix = os.path.splitext(name)[1].lower()
-    if suffix not in (".npz", ".mat"):
-        check_readable(name)
-        raise ModelFileError(name, f"unsupported model-set file type {suffix or '(no suffix)'!r}: "
-                                   "expected .npz or .mat")
-    if suffix == ".npz":
-        return _assemble(name, _npz_variables(name), stack_axis, "first", 0)
-    return _assemble(name, read_mat(name, VARIABLES), stack_axis, "last", 1)
-
-
-def _raw_variables(path: str) -> Raw:
-    suffix = os.path.splitext(path)[1].lower()
-    if suffix not in (".npz", ".mat"):
-        check_readable(path)
-        raise ModelFileError(path, f"unsupported model-set file type {suffix or '(no suffix)'!r}: "
-                                   "expected .npz or .mat")
-    return _npz_variables(path) if suffix == ".npz" else read_mat(path, VARIABLES)
+    raw = _raw_variables(name)
+    if name.lower().endswith(".npz"):
+        return _assemble(name, raw, stack_axis, "first", 0)
+    return _assemble(name, raw, stack_axis, "last", 1)
 
 
 def load_stations(path: str | os.PathLike[str]) -> dict[str, float]:
