@@ -35,7 +35,11 @@ setup(
         "ambiance>=1.3,<2",
         "matplotlib>=3.8,<4",
         "tqdm>=4.66,<5",
+        "threadpoolctl>=3.1,<4",
     ],
+    # Compiled kernels of the single-system Hinf norm (several times faster for a few dozen states);
+    # without them the same results come from NumPy code.
+    extras_require={"jit": ["numba>=0.61,<0.69"]},
     zip_safe=True,
     entry_points={
         "console_scripts": [

@@ -20,7 +20,9 @@ larger systems that problem is solved in the square-reduced form of Van Loan,
 "A symplectic method for approximating all the eigenvalues of a Hamiltonian
 matrix", Linear Algebra Appl. 61 (1984) 233-251 (eigenvalues of ``H^2`` from
 an ``n x n`` matrix).  The iteration raises :class:`ConvergenceError` when it
-does not converge within ``max_iter`` steps.
+does not converge within ``max_iter`` steps.  When numba is installed the usual course of
+the single-system norm runs in compiled kernels (:mod:`._hinf_kernels`, step by step the
+NumPy code here, which serves otherwise or with ``LPV_MODEL_SERVER_JIT=0``).
 
 The mode-to-mode distances of eq. (12) work on per-mode arrays (eigenvalue,
 input row, output column of every block), vectorised over all mode pairs.
@@ -28,9 +30,14 @@ input row, output column of every block), vectorised over all mode pairs.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
+import os
 from collections.abc import Callable
-from typing import Any, Literal
+from contextlib import AbstractContextManager
+from types import ModuleType
+from typing import Any, Literal, cast
 
 import numpy as np
 import scipy.linalg
@@ -503,6 +510,49 @@ _GEMV_ONE_THREAD = 9216
 _SQUARE_EXPLICIT_MAX = 128
 
 
+#: Environment variable that turns the compiled kernels of :mod:`._hinf_kernels` off (value ``0``).
+JIT_ENV = "LPV_MODEL_SERVER_JIT"
+_KERNELS: list[ModuleType | None] = []  # empty until the first attempt to import them
+
+
+def _kernels() -> ModuleType | None:
+    """The compiled Hinf kernels, or ``None`` (numba not installed, or turned off by ``JIT_ENV=0``)."""
+    if os.environ.get(JIT_ENV, "1") == "0":
+        return None
+    if not _KERNELS:
+        try:
+            from . import _hinf_kernels
+        except ImportError:  # numba missing or unusable with this numpy: the NumPy path serves
+            _KERNELS.append(None)
+        else:
+            _KERNELS.append(_hinf_kernels)
+    return _KERNELS[0]
+
+
+#: From this state dimension the single-system Hinf norm runs with one BLAS thread.  LAPACK's
+#: eigensolvers hand many small products to OpenBLAS's pool, and on two shared cores the hand-off
+#: (and other processes' spinning pool threads) cost more than the parallel work saves: with
+#: n = 96 (200) one thread took 9.9 (46) ms against 14.5 (50 to 127) ms (bench/bench_hinf.py
+#: conditions).  Below it the products stay on the calling thread anyway.
+_ONE_THREAD_MIN_N = 64
+_THREADPOOLS: list[Any] = []  # the ThreadpoolController, made at first use
+
+
+def _one_blas_thread(n: int) -> AbstractContextManager[Any]:
+    """A context that limits the BLAS libraries (numpy's and scipy's OpenBLAS) to one thread.
+
+    Process-wide while it lasts (threadpoolctl), so another thread's BLAS calls meanwhile also
+    run on one thread.
+    """
+    if n < _ONE_THREAD_MIN_N:
+        return contextlib.nullcontext()
+    if not _THREADPOOLS:
+        from threadpoolctl import ThreadpoolController
+
+        _THREADPOOLS.append(ThreadpoolController())
+    return cast(AbstractContextManager[Any], _THREADPOOLS[0].limit(limits=1, user_api="blas"))
+
+
 def _product(x: FloatArray, y: FloatArray) -> FloatArray:
     """``x @ y``; in row blocks that stay single-threaded when that takes at most 8 blocks."""
     rows = max(1, _GEMM_ONE_THREAD // max(1, x.shape[1] * y.shape[1]))
@@ -514,13 +564,16 @@ def _product(x: FloatArray, y: FloatArray) -> FloatArray:
     return out
 
 
+@functools.lru_cache(maxsize=64)
 def _start_vector(size: int, salt: float) -> FloatArray:
-    """A fixed, generic unit vector (deterministic: the results do not depend on a random state)."""
-    v = np.cos(np.arange(size) * (1.2345 + salt) + 0.3 + salt)
-    return np.asarray(v / np.linalg.norm(v))
+    """A fixed, generic unit vector (deterministic: the results do not depend on a random state); read-only."""
+    v: FloatArray = np.cos(np.arange(size) * (1.2345 + salt) + 0.3 + salt)
+    v /= np.linalg.norm(v)
+    v.setflags(write=False)
+    return v
 
 
-def _square_reduced_eigenvalues(h: FloatArray) -> tuple[ComplexArray, float] | None:
+def _square_reduced_eigenvalues(h: FloatArray, kernels: ModuleType | None = None) -> tuple[ComplexArray, float] | None:
     """Eigenvalues ``mu`` of ``H^2`` (one per pair ``+-lambda`` of ``H``) of a real Hamiltonian ``H``.
 
     The square-reduced idea of Van Loan (1984): ``N = H^2`` is skew-Hamiltonian, every
@@ -537,11 +590,24 @@ def _square_reduced_eigenvalues(h: FloatArray) -> tuple[ComplexArray, float] | N
     imaginary-axis test absorbs.
 
     Returns ``(mu, ||N||_F)``, or ``None`` when the structure was lost numerically (then
-    the caller uses a dense eigensolver).
+    the caller uses a dense eigensolver).  With ``kernels``, the process runs compiled
+    (:func:`._hinf_kernels.square_reduced`); only a restart after an early invariant
+    subspace is left to the code here.
     """
     n2 = h.shape[0]
     n = n2 // 2
     explicit = n2 <= _SQUARE_EXPLICIT_MAX
+    if kernels is not None:
+        # (Compiled, N is formed up to a larger size: the product runs on one thread, see _one_blas_thread.)
+        w_mat, knorm, status = kernels.square_reduced(h, _start_vector(n2, 0.0), n2 <= 2 * _SQUARE_EXPLICIT_MAX,
+                                                      _ISOTROPY_TOL)
+        if status == kernels.SQUARE_OK:
+            mu_k = np.linalg.eigvals(w_mat)
+            return (np.asarray(mu_k, dtype=complex), float(knorm)) if np.all(np.isfinite(mu_k)) else None
+        if status == kernels.SQUARE_ZERO:
+            return np.zeros(n, dtype=complex), 0.0
+        if status == kernels.SQUARE_LOST:
+            return None
     if explicit:
         nmat = _product(h, h)
         nnorm = float(np.linalg.norm(nmat))
@@ -595,7 +661,7 @@ def _square_reduced_eigenvalues(h: FloatArray) -> tuple[ComplexArray, float] | N
         # Invariant subspace found early: go on from a new vector orthogonal to Q and J Q (the
         # orthogonal complement of J Q is N-invariant, so isotropy is kept); W[k + 1, k] = 0.
         restarts += 1
-        w = _start_vector(n2, 0.1 * restarts)
+        w = _start_vector(n2, 0.1 * restarts).copy()
         for _ in range(2):
             w -= vm(mv(bk, w), bk)
         beta = math.sqrt(dot(w, w))
@@ -611,7 +677,7 @@ def _square_reduced_eigenvalues(h: FloatArray) -> tuple[ComplexArray, float] | N
     return np.asarray(mu, dtype=complex), nnorm
 
 
-def _hamiltonian_axis_frequencies(h: FloatArray) -> FloatArray:
+def _hamiltonian_axis_frequencies(h: FloatArray, kernels: ModuleType | None = None) -> FloatArray:
     """Sorted non-negative frequencies of the (numerically) imaginary eigenvalues of a real Hamiltonian.
 
     For ``n >= _SQUARE_REDUCED_MIN_N`` from the eigenvalues ``mu = lambda^2`` of the
@@ -624,14 +690,18 @@ def _hamiltonian_axis_frequencies(h: FloatArray) -> FloatArray:
     """
     n = h.shape[0] // 2
     if n >= _SQUARE_REDUCED_MIN_N:
-        res = _square_reduced_eigenvalues(h)
+        res = _square_reduced_eigenvalues(h, kernels)
         if res is not None:
-            mu, nnorm = res
-            slack = _SQUARE_ABS_TOL * nnorm
-            on_axis = (np.abs(mu.imag) <= 2.0 * _AXIS_TOL * np.abs(mu) + slack) & (mu.real <= slack)
-            return np.sort(np.sqrt(np.maximum(-mu.real[on_axis], 0.0)))
+            return _axis_frequencies_of_square(*res)
     w = _imag_axis_frequencies(h[None])[0]
     return np.sort(w[np.isfinite(w)])
+
+
+def _axis_frequencies_of_square(mu: ComplexArray, nnorm: float) -> FloatArray:
+    """Sorted frequencies ``omega`` of the eigenvalues ``mu = -omega^2`` of ``H^2`` that count as real negative."""
+    slack = _SQUARE_ABS_TOL * nnorm
+    on_axis = (np.abs(mu.imag) <= 2.0 * _AXIS_TOL * np.abs(mu) + slack) & (mu.real <= slack)
+    return np.sort(np.sqrt(np.maximum(-mu.real[on_axis], 0.0)))
 
 
 def _sqrt_lambda_max(gram: ComplexArray) -> FloatArray:
@@ -669,6 +739,14 @@ def _sqrt_lambda_max(gram: ComplexArray) -> FloatArray:
     return np.asarray(np.sqrt(np.maximum(top, 0.0)))
 
 
+def _eig_lr(a: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """LAPACK ``dgeev`` of ``A``: ``(wr, wi, vl, vr)`` (pairs as columns ``(Re v, Im v)``, + sign first)."""
+    wr, wi, vl, vr, info = scipy.linalg.lapack.dgeev(a, compute_vl=1, compute_vr=1)
+    if info != 0:
+        raise ConvergenceError(f"eigenvalue computation of A failed (LAPACK dgeev info={info})")
+    return wr, wi, vl, vr
+
+
 class _FrequencyResponse:
     """Largest singular value of ``G(j omega) = C (j omega I - A)^{-1} B + D`` of one system.
 
@@ -678,13 +756,12 @@ class _FrequencyResponse:
     solve with ``j omega I - A``; every value returned as a norm (lower) bound comes from it.
     """
 
-    def __init__(self, a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray) -> None:
+    def __init__(self, a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray,
+                 eig: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None) -> None:
         self.a, self.b, self.c, self.d = a, b, c, d
         self.n = a.shape[0]
         self.has_d = bool(np.any(d != 0))
-        wr, wi, vl, vr, info = scipy.linalg.lapack.dgeev(a, compute_vl=1, compute_vr=1)
-        if info != 0:
-            raise ConvergenceError(f"eigenvalue computation of A failed (LAPACK dgeev info={info})")
+        wr, wi, vl, vr = _eig_lr(a) if eig is None else eig
         self.lam: ComplexArray = wr + 1j * wi
         # LAPACK stores a complex pair of right (left) eigenvectors as the columns (Re v, Im v), the
         # + sign first; the complex vectors have unit norm.  V^-1 = diag(1 / u_k^H v_k) U^H, so no
@@ -710,6 +787,31 @@ class _FrequencyResponse:
             left, right, self.dd = (cv, vib, d) if b.shape[1] <= c.shape[0] else (vib.T, cv.T, d.T)
             self.rows, self.cols = left.shape[0], right.shape[1]
             self.pmat: ComplexArray = (left.T[:, :, None] * right[:, None, :]).reshape(self.n, -1)
+
+    def hamiltonian(self, g: float, out: FloatArray) -> FloatArray:
+        """``H(g)`` of Boyd, Balakrishnan & Kabamba (1989) into ``out (2n, 2n)``.
+
+        With ``R = D'D - g^2 I`` and, using ``(D D' - g^2 I)^{-1} = (D R^{-1} D' - I) / g^2``, the
+        lower-left block ``(C'D R^{-1} D'C - C'C) / g``.
+        """
+        a, b, c, d, n = self.a, self.b, self.c, self.d, self.n
+        r = d.T @ d - g * g * np.eye(d.shape[1])
+        e = np.linalg.solve(r, np.hstack([d.T @ c, b.T]))
+        e_dc, e_b = e[:, :n], e[:, n:]
+        h11 = a - b @ e_dc
+        out[:n, :n] = h11
+        out[:n, n:] = (-g) * (b @ e_b)
+        out[n:, :n] = ((c.T @ d) @ e_dc - c.T @ c) / g
+        out[n:, n:] = -h11.T
+        return out
+
+    def initial_peak(self, tol: float) -> float:
+        """A frequency at (or near) the largest peak (:func:`_initial_peak`)."""
+        return _initial_peak(self, tol)
+
+    def peaks(self, center: FloatArray, step: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
+        """Local maxima near ``center`` (:func:`_local_peaks`)."""
+        return _local_peaks(self.fast, center, step, tol=tol)
 
     def fast(self, omega: FloatArray) -> FloatArray:
         """``sigma_max(G(j omega))`` for a vector of frequencies (peak location only)."""
@@ -786,6 +888,42 @@ class _FrequencyResponse:
                 x = x + self._v_times(res * self._v_inverse(self.b - (1j * omega) * x + ax))
             g = (_product(self.c, x.real) + self.d) + 1j * _product(self.c, x.imag)
         return float(np.linalg.svd(g, compute_uv=False)[0]) if g.size else 0.0
+
+
+class _CompiledResponse:
+    """:class:`_FrequencyResponse` on the compiled kernels (modal form, dense exact solves).
+
+    Used for ``n < _MODAL_EXACT_MIN_N`` when the kernels are available and the eigenvector
+    matrix of ``A`` is well conditioned (``modal``); otherwise the caller uses the NumPy class.
+    """
+
+    def __init__(self, kernels: ModuleType, system: tuple[FloatArray, ...], modal: tuple[Any, ...]) -> None:
+        """``system``: C-ordered ``(A, B, C, D)``; ``modal``: ``(lam, cond, pmat, rows, cols, dd)`` of
+        :func:`._hinf_kernels.modal_setup` for it."""
+        self.k = kernels
+        self.a, self.b, self.c, self.d = system
+        self.n = self.a.shape[0]
+        self.has_d = bool(np.any(self.d != 0))
+        self.lam, cond, self.pmat, self.rows, self.cols, self.dd = modal
+        self.modal = bool(cond < 1.0 / _MODAL_RCOND)
+
+    def _data(self) -> tuple[Any, ...]:
+        return self.lam, self.pmat, self.rows, self.cols, self.dd, self.has_d
+
+    def peaks(self, center: FloatArray, step: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
+        w, v = self.k.local_peaks(*self._data(), np.asarray(center, dtype=float), np.asarray(step, dtype=float),
+                                  tol, 9, 8)
+        return np.asarray(w), np.asarray(v)
+
+    def fast(self, omega: FloatArray) -> FloatArray:
+        om = np.ascontiguousarray(omega, dtype=float)
+        return np.asarray(self.k.fast_modal(om.reshape(-1), *self._data())).reshape(om.shape)
+
+    def exact(self, omega: float) -> float:
+        return float(self.k.exact_dense(float(omega), self.a, self.b, self.c, self.d))
+
+    def hamiltonian(self, g: float, out: FloatArray) -> FloatArray:
+        return np.asarray(self.k.hamiltonian(self.a, self.b, self.c, self.d, g, out))
 
 
 def _local_peaks(f: Callable[[FloatArray], FloatArray], center: FloatArray, step: FloatArray, *, tol: float,
@@ -911,35 +1049,54 @@ def sigma_hinf_norm(a: ArrayLike | StateSpaceModel | Any, b: ArrayLike | None = 
     if nb > 0 and nc > 0:
         scale = np.sqrt(nb / nc)
         bm, cm = bm / scale, cm * scale
-    fr = _FrequencyResponse(ash, bm, cm, dm)
-    if float(np.max(fr.lam.real)) >= 0:
+    with _one_blas_thread(n):
+        return _hinf_shifted(ash, bm, cm, dm, dnorm, tol, max_iter)
+
+
+def _hinf_shifted(ash: FloatArray, bm: FloatArray, cm: FloatArray, dm: FloatArray, dnorm: float, tol: float,
+                  max_iter: int) -> float:
+    """The Hinf norm of ``(A - sigma I, B, C, D)`` (validated, non-trivial; ``dnorm = ||D||_2``)."""
+    n = ash.shape[0]
+    eig = _eig_lr(ash)
+    if float(np.max(eig[0])) >= 0:
         return float("inf")
-    w_peak = _initial_peak(fr, tol)
-    lb = max(fr.exact(w_peak), dnorm)
-    if lb == 0.0:
-        return 0.0
-
-    dtd, ddt_c, dtc = dm.T @ dm, cm.T @ dm, dm.T @ cm
-    ctc = cm.T @ cm
-    eye_u = np.eye(dm.shape[1])
+    kernels = _kernels()
+    fr: _FrequencyResponse | _CompiledResponse | None = None
+    w: FloatArray | None = None  # the axis frequencies of H((1 + 2 tol) lb) when already known
+    if kernels is not None and n < _MODAL_EXACT_MIN_N and max_iter >= 1:
+        # Compiled: the usual course up to the certificate in one call (modal form, peak search,
+        # lower bound, Hamiltonian, square-reduced Arnoldi); then eig(W) here.  That is the first
+        # Hamiltonian problem of the budget: the loop below starts from its frequencies.
+        system = tuple(np.ascontiguousarray(x, dtype=float) for x in (ash, bm, cm, dm))
+        *modal, lb_k, w_mat, nnorm, status = kernels.first_pass(
+            *(np.ascontiguousarray(x, dtype=float) for x in eig), *system, dnorm, tol,
+            _start_vector(2 * n, 0.0), 2 * n <= 2 * _SQUARE_EXPLICIT_MAX, _ISOTROPY_TOL)
+        lb = float(lb_k)
+        if lb >= 0.0:
+            if lb == 0.0:
+                return 0.0
+            if status == kernels.SQUARE_OK:
+                # (scipy's dgeev: the LAPACK the kernels use, rather than numpy's second copy of it)
+                wr_w, wi_w, _, _, info_w = scipy.linalg.lapack.dgeev(w_mat, compute_vl=0, compute_vr=0)
+                if info_w == 0 and np.all(np.isfinite(wr_w)) and np.all(np.isfinite(wi_w)):
+                    w = _axis_frequencies_of_square(wr_w + 1j * wi_w, float(nnorm))
+                    if w.size == 0:
+                        return lb  # certified: H((1 + 2 tol) lb) has no imaginary-axis eigenvalue
+            elif status == kernels.SQUARE_ZERO:
+                w = np.zeros(n)
+            # (otherwise w stays None: the loop below takes the general path on the same H)
+            fr = _CompiledResponse(kernels, system, tuple(modal))
+    if fr is None:
+        fr = _FrequencyResponse(ash, bm, cm, dm, eig)
+        lb = max(fr.exact(fr.initial_peak(tol)), dnorm)
+        if lb == 0.0:
+            return 0.0
     ham = np.empty((2 * n, 2 * n))
-
-    def hamiltonian(g: float) -> FloatArray:
-        # H(g) of Boyd-Balakrishnan-Kabamba with R = D'D - g^2 I and, using
-        # (D D' - g^2 I)^{-1} = (D R^{-1} D' - I) / g^2, the lower-left block (C'D R^{-1} D'C - C'C) / g.
-        r = dtd - g * g * eye_u
-        e = np.linalg.solve(r, np.hstack([dtc, bm.T]))
-        e_dc, e_b = e[:, :n], e[:, n:]
-        h11 = ash - bm @ e_dc
-        ham[:n, :n] = h11
-        ham[:n, n:] = (-g) * (bm @ e_b)
-        ham[n:, :n] = (ddt_c @ e_dc - ctc) / g
-        ham[n:, n:] = -h11.T
-        return ham
 
     for _ in range(max_iter):
         gamma = (1.0 + 2.0 * tol) * lb
-        w = _hamiltonian_axis_frequencies(hamiltonian(gamma))
+        if w is None:
+            w = _hamiltonian_axis_frequencies(fr.hamiltonian(gamma, ham), kernels)
         if w.size == 0:
             return lb
         # Bruinsma-Steinbuch: sigma_max > gamma between consecutive crossing frequencies (the set is
@@ -954,7 +1111,7 @@ def sigma_hinf_norm(a: ArrayLike | StateSpaceModel | Any, b: ArrayLike | None = 
         hi = float(edges[pos]) if pos < edges.size else 2.0 * wk + 1.0
         if not hi > lo:
             lo, hi = max(0.0, wk - 1e-6 * (1.0 + wk)), wk + 1e-6 * (1.0 + wk)
-        wz, vz = _local_peaks(fr.fast, np.array([0.5 * (lo + hi)]), np.array([(hi - lo) / 8.0]), tol=tol)
+        wz, vz = fr.peaks(np.array([0.5 * (lo + hi)]), np.array([(hi - lo) / 8.0]), tol)
         w_new = float(wz[0]) if vz[0] >= vals[k] else wk
         v_new = fr.exact(w_new)
         if not v_new >= gamma and w_new != wk:
@@ -964,6 +1121,6 @@ def sigma_hinf_norm(a: ArrayLike | StateSpaceModel | Any, b: ArrayLike | None = 
             # local maximum does not, so the reported frequencies are those of a pair of eigenvalues
             # near, not on, the axis (a peak within the tolerance of lb): converged.
             return max(lb, v_new)
-        lb = v_new
+        lb, w = v_new, None
     raise ConvergenceError(
         f"Hinf iteration (Bruinsma-Steinbuch) did not converge in {max_iter} iterations at tol={tol:g}")

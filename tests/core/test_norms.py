@@ -13,9 +13,23 @@ from lpv_model_server import (
     StateSpaceModel,
     modal_distances,
     modal_form,
+    norms,
     sigma_h2_norm,
     sigma_hinf_norm,
 )
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def hinf_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Run a test on both implementations of sigma_hinf_norm: the compiled kernels (numba, part of
+    the tested set-up, so they must load) and the NumPy code (LPV_MODEL_SERVER_JIT=0)."""
+    if request.param == "numpy":
+        monkeypatch.setenv(norms.JIT_ENV, "0")
+        assert norms._kernels() is None
+    else:
+        monkeypatch.delenv(norms.JIT_ENV, raising=False)
+        assert norms._kernels() is not None
+    return str(request.param)
 
 
 def random_system(rng: np.random.Generator, n: int, *, unstable: bool = False):
@@ -48,7 +62,7 @@ def test_h2_matches_scipy_lyapunov(n: int, unstable: bool) -> None:
 
 @pytest.mark.parametrize("n", [2, 6, 17, 40, 60])
 @pytest.mark.parametrize("unstable", [False, True])
-def test_hinf_matches_slycot_ab13dd(n: int, unstable: bool) -> None:
+def test_hinf_matches_slycot_ab13dd(n: int, unstable: bool, hinf_path: str) -> None:
     rng = np.random.default_rng(200 + n)
     a, b, c, d = random_system(rng, n, unstable=unstable)
     sigma = float(np.max(np.linalg.eigvals(a).real)) + 0.4 if unstable else 0.0
@@ -57,7 +71,7 @@ def test_hinf_matches_slycot_ab13dd(n: int, unstable: bool) -> None:
     assert sigma_hinf_norm(a, b, c, d, sigma=sigma) == pytest.approx(ref, rel=1e-6)
 
 
-def test_plain_norms_of_unstable_system_are_infinite() -> None:
+def test_plain_norms_of_unstable_system_are_infinite(hinf_path: str) -> None:
     a = np.array([[0.5, 1.0], [0.0, -1.0]])
     b, c = np.ones((2, 1)), np.ones((1, 2))
     assert sigma_h2_norm(a, b, c) == np.inf
@@ -85,7 +99,7 @@ def test_closed_form_second_order_mode() -> None:
     assert sigma_h2_norm(aa, bb, cc, sigma=sigma) == pytest.approx(ref, rel=1e-12)
 
 
-def test_closed_form_resonance_peak() -> None:
+def test_closed_form_resonance_peak(hinf_path: str) -> None:
     # |G| peak of w^2 / (s^2 + 2 z w s + w^2) is 1 / (2 z sqrt(1 - z^2)) for z < 1/sqrt(2).
     w, z = 12.0, 0.05
     a = np.array([[0.0, 1.0], [-(w**2), -2 * z * w]])
@@ -95,7 +109,7 @@ def test_closed_form_resonance_peak() -> None:
     assert sigma_hinf_norm(-3.0 * np.eye(1), 2 * np.eye(1), 1.5 * np.eye(1), sigma=0.5) == pytest.approx(3.0 / 3.5)
 
 
-def test_norms_invariant_under_similarity_and_accept_models() -> None:
+def test_norms_invariant_under_similarity_and_accept_models(hinf_path: str) -> None:
     rng = np.random.default_rng(7)
     a, b, c, d = random_system(rng, 9)
     t = rng.standard_normal((9, 9)) + 3 * np.eye(9)
@@ -106,7 +120,7 @@ def test_norms_invariant_under_similarity_and_accept_models() -> None:
     assert sigma_hinf_norm(control.ss(a, b, c, d)) == pytest.approx(sigma_hinf_norm(a, b, c, d), rel=1e-9)
 
 
-def test_hinf_raises_on_non_convergence() -> None:
+def test_hinf_raises_on_non_convergence(hinf_path: str) -> None:
     rng = np.random.default_rng(3)
     a, b, c, d = random_system(rng, 20)
     with pytest.raises(ConvergenceError, match="did not converge"):
@@ -217,7 +231,7 @@ def test_axis_frequencies_of_hamiltonian_are_the_level_crossings(n: int) -> None
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("shape", [(22, 3), (3, 22), (1, 1), (2, 5)])
-def test_hinf_of_lightly_damped_modes_matches_ab13dd(seed: int, shape: tuple[int, int]) -> None:
+def test_hinf_of_lightly_damped_modes_matches_ab13dd(seed: int, shape: tuple[int, int], hinf_path: str) -> None:
     rng = np.random.default_rng(500 + seed)
     ny, nu = shape
     a, b, c, d = _modal_system(rng, 6 + 5 * seed, ny, nu, (1e-3, 0.05))
@@ -226,14 +240,14 @@ def test_hinf_of_lightly_damped_modes_matches_ab13dd(seed: int, shape: tuple[int
     assert sigma_hinf_norm(a, b, c, d) == pytest.approx(_linfnorm(a, b, c, d), rel=1e-9)
 
 
-def test_hinf_large_lightly_damped_matches_ab13dd() -> None:
+def test_hinf_large_lightly_damped_matches_ab13dd(hinf_path: str) -> None:
     # n = 120: the single-frequency evaluations use the modal form with iterative refinement.
     rng = np.random.default_rng(520)
     a, b, c, d = _modal_system(rng, 60, 6, 3, (1e-3, 0.05))
     assert sigma_hinf_norm(a, b, c, d) == pytest.approx(_linfnorm(a, b, c, d), rel=1e-9)
 
 
-def test_hinf_bench_shapes_match_ab13dd() -> None:
+def test_hinf_bench_shapes_match_ab13dd(hinf_path: str) -> None:
     # The benchmark's systems (bench/bench_hinf.py: 40 and 200 states; 100 here to keep ab13dd quick),
     # 3 inputs, 22 outputs, sigma = 0.2.
     for n in (40, 100):
@@ -246,7 +260,7 @@ def test_hinf_bench_shapes_match_ab13dd() -> None:
 
 
 @pytest.mark.parametrize("tol", [1e-3, 1e-6, 1e-10])
-def test_hinf_tolerance_semantics(tol: float) -> None:
+def test_hinf_tolerance_semantics(tol: float, hinf_path: str) -> None:
     # h <= ||G||_inf <= (1 + 2 tol) h.  Reference: ab13dd's value or, when larger, a 1-D
     # maximisation of sigma_max(G(j w)) (dense solves) around its peak frequency (ab13dd's own
     # value can be ~1e-10 low on these sharp peaks).
@@ -272,7 +286,7 @@ def test_hinf_tolerance_semantics(tol: float) -> None:
         assert true <= (1 + 2 * tol) * h * (1 + 1e-10)
 
 
-def test_hinf_with_repeated_eigenvalues_and_defective_a() -> None:
+def test_hinf_with_repeated_eigenvalues_and_defective_a(hinf_path: str) -> None:
     # A = -I (n = 20): every Krylov space of H^2 closes early (restarts / dense fallback);
     # G(s) = C B / (s + 1), so the norm is ||C B||_2 at omega = 0.
     rng = np.random.default_rng(8)
@@ -285,7 +299,7 @@ def test_hinf_with_repeated_eigenvalues_and_defective_a() -> None:
     assert sigma_hinf_norm(a, b, c) == pytest.approx(_linfnorm(a, b, c, np.zeros((4, 3))), rel=1e-8)
 
 
-def test_hinf_with_peak_at_infinite_frequency() -> None:
+def test_hinf_with_peak_at_infinite_frequency(hinf_path: str) -> None:
     # A dominant feed-through: sup over omega approached as omega -> inf (||D||).
     rng = np.random.default_rng(9)
     n = 18
@@ -296,7 +310,7 @@ def test_hinf_with_peak_at_infinite_frequency() -> None:
     assert val >= np.linalg.svd(d, compute_uv=False)[0]
 
 
-def test_hinf_badly_scaled_states() -> None:
+def test_hinf_badly_scaled_states(hinf_path: str) -> None:
     # A diagonal state scaling over 8 decades changes nothing but the conditioning.
     rng = np.random.default_rng(10)
     n = 24
