@@ -10,6 +10,11 @@ each over the repetitions is compared, so that load from other processes affects
 Prints per system the best times, the ratio ab13dd time / library time (>= 1: the library is
 not slower) and the relative difference of the values (goal <= 1e-6), then PASS/FAIL per goal.
 
+The library runs its compiled kernels (numba; below 96 states the whole usual course up to the
+certificate is compiled) when numba is installed, as in the project's venv; the first line says
+which path ran.  ``LPV_MODEL_SERVER_JIT=0`` measures the NumPy path instead.  The first run on a
+machine compiles the kernels (about 25 s, then cached on disk), before the timed calls.
+
 Run: .venv/bin/python bench/bench_hinf.py [reps_n40 reps_n200]   (defaults 60 and 9)
 """
 
@@ -23,7 +28,7 @@ from collections.abc import Callable
 import control
 import numpy as np
 
-from lpv_model_server import sigma_hinf_norm
+from lpv_model_server import norms, sigma_hinf_norm
 
 #: Goals of issue 2.
 REL_GOAL = 1e-6
@@ -54,6 +59,13 @@ def main() -> None:
     reps200 = int(sys.argv[2]) if len(sys.argv) > 2 else 9
     sigma = 0.2
     warnings.simplefilter("ignore")
+    kernels = norms._kernels()
+    if kernels is None:
+        print("library path: NumPy (numba not installed or LPV_MODEL_SERVER_JIT=0)")
+    else:
+        import numba
+
+        print(f"library path: compiled kernels (numba {numba.__version__})")
     print(f"best of {reps40} (n=40) / {reps200} (n=200) interleaved calls each")
     print(f"{'n':>5} {'seed':>4} {'ab13dd [ms]':>12} {'library [ms]':>13} {'ratio ab13dd/lib':>17} {'rel. diff':>10}")
     worst_rel, worst_ratio = 0.0, np.inf
