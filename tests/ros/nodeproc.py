@@ -86,6 +86,21 @@ def stamp_s(msg: Any) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
+def model_subscribers(diagnostics: Sequence[DiagnosticArray]) -> int:
+    """The node's count of lpv/model subscribers in the latest of its diagnostics (-1 before any).
+
+    A test's own counts only say that the test has matched the node's endpoints; the node's model
+    publisher may not yet have matched the test's subscription, and a model published then is lost
+    (the topic is volatile).  The node sends a diagnostic on each match, with this count.
+    """
+    for arr in reversed(diagnostics):
+        for st in arr.status:
+            for kv in st.values:
+                if kv.key == "model_subscribers":
+                    return int(kv.value)
+    return -1
+
+
 class NodeClient:
     """The test's node: talks to the model-server node of one test."""
 
@@ -118,10 +133,12 @@ class NodeClient:
             self.executor.spin_once(timeout_sec=min(left, 0.05))
 
     def wait_ready(self) -> None:
-        """Until the Mach and model topics are matched both ways and the services are up."""
+        """Until the Mach and model topics are matched on both sides (see :func:`model_subscribers`)
+        and the services are up."""
         self.wait_for(lambda: self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
                       and self.get_model_srv.service_is_ready() and self.set_params_srv.service_is_ready()
-                      and self.get_params_srv.service_is_ready(), "the node's endpoints")
+                      and self.get_params_srv.service_is_ready() and model_subscribers(self.diagnostics) >= 1,
+                      "the node's endpoints")
 
     def publish(self, mach: float) -> None:
         self.pub.publish(Float64(data=float(mach)))

@@ -18,13 +18,14 @@ from typing import Any
 import numpy as np
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from nodeproc import start_node, write_grid
+from nodeproc import model_subscribers, start_node, write_grid
 
 from lpv_model_server.io import grid_id, load_grid
 from lpv_model_server.ros.convert import msg_to_model
@@ -57,6 +58,8 @@ class Client:
         self.infos: list[GridInfo] = []
         self.pub = self.node.create_publisher(Float64, "mach", QOS)
         self.node.create_subscription(StateSpaceModel, "lpv/model", self.models.append, QOS)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, QOS)
         self.srv = self.node.create_client(GetModel, "lpv/get_model")
 
     def late_info(self) -> None:
@@ -76,7 +79,7 @@ def running(grid_file: Path, domain_id: int, ros_context: Any) -> Iterator[tuple
     client = Client(ros_context)
     try:
         wait_for(client.executor, lambda: client.pub.get_subscription_count() > 0 and
-                 client.node.count_publishers("lpv/model") > 0, "the node's endpoints")
+                 model_subscribers(client.diagnostics) >= 1, "the node's endpoints")
         yield client, proc
     finally:
         client.node.destroy_node()

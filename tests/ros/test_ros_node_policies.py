@@ -22,8 +22,10 @@ from rclpy.parameter import Parameter
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from nodeproc import (
+    QOS,
     NodeClient,
     assert_is_interpolation,
+    model_subscribers,
     proc_status_kib,
     stamp_s,
     start_node,
@@ -237,3 +239,25 @@ def test_live_switch_of_publish_policy_and_response_horizon_check(launch, grid: 
     res = client.set_parameters(Parameter("response_dt", value=0.1))
     assert not res[0].successful and "response_horizon" in res[0].reason and "response_dt" in res[0].reason
     assert client.get_parameter("response_dt") == 0.01
+
+
+def test_a_diagnostic_reports_each_model_subscriber_joining_and_leaving(launch) -> None:
+    # The node's model publisher reports matches (ready waited for the test's own subscription); a
+    # second subscriber joining, then leaving, each gives a "subscribers" diagnostic with the count
+    # (not only the periodic one, which carries the count too).
+    client = launch()
+    assert model_subscribers(client.diagnostics) == 1
+
+    def subscribers_event(since: int, count: int) -> bool:
+        for arr in client.diagnostics[since:]:
+            kv = {x.key: x.value for x in arr.status[0].values}
+            if kv["trigger"] == "subscribers" and kv["model_subscribers"] == str(count):
+                return True
+        return False
+
+    n = len(client.diagnostics)
+    extra = client.node.create_subscription(StateSpaceModel, "lpv/model", lambda _m: None, QOS)
+    client.wait_for(lambda: subscribers_event(n, 2), "a subscribers diagnostic with 2 model subscribers")
+    n = len(client.diagnostics)
+    client.node.destroy_subscription(extra)
+    client.wait_for(lambda: subscribers_event(n, 1), "a subscribers diagnostic with 1 model subscriber")

@@ -24,6 +24,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -109,7 +110,10 @@ class ModelServerNode(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         from lpv_msgs.msg import GridInfo, StateSpaceModel, WingTipResponse
 
-        self.pub_model = self.create_publisher(StateSpaceModel, "lpv/model", qos)
+        # A subscriber joining or leaving lpv/model gets a diagnostic at once ("subscribers"): on a
+        # volatile topic, models published before a subscriber's reader is matched never reach it.
+        self.pub_model = self.create_publisher(StateSpaceModel, "lpv/model", qos,
+                                               event_callbacks=PublisherEventCallbacks(matched=self._on_model_matched))
         self.pub_resp = self.create_publisher(WingTipResponse, "lpv/wing_tip_response", qos)
         self.pub_info = self.create_publisher(GridInfo, "lpv/grid_info", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
@@ -333,6 +337,9 @@ class ModelServerNode(Node):
             self.n_events += 1
             self._publish_diagnostics(h, "event")
 
+    def _on_model_matched(self, _info: Any) -> None:
+        self._publish_diagnostics(self._health(time.monotonic()), "subscribers")
+
     def _publish_diagnostics(self, h: Health, trigger: str) -> None:
         st = DiagnosticStatus(name="lpv_model_server: model", hardware_id=self.grid_id[:12])
         lo, hi = self.grid.envelope
@@ -350,6 +357,7 @@ class ModelServerNode(Node):
                    KeyValue(key="status", value=("OK", "CLAMPED", "HELD")[self.latest.status]),
                    KeyValue(key="unstable_modes", value=",".join(h.unstable)),
                    KeyValue(key="least_damping_ratio", value=f"{min(m.damping_ratio for m in modes):.6g}")]
+        kv.append(KeyValue(key="model_subscribers", value=str(self.pub_model.get_subscription_count())))
         kv.append(KeyValue(key="last_error", value=self.last_error))
         st.level = bytes([h.level])
         st.message, st.values = h.message, kv
