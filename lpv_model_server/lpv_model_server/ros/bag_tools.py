@@ -366,7 +366,8 @@ def record(path: str | Path, topics: Sequence[str] = (), *, all_topics: bool = F
            flush_interval: float = 1.0, stop: threading.Event | None = None,
            ready: Callable[[list[str]], None] | None = None, progress: Callable[[int], None] | None = None,
            on_message: Callable[[str, bytes], None] | None = None,
-           note: Callable[[str], None] | None = None, subscribe_last: Sequence[str] = ()) -> RecordResult:
+           note: Callable[[str], None] | None = None, subscribe_last: Sequence[str] = (),
+           subscribe_last_when: Callable[[], bool] | None = None) -> RecordResult:
     """Record topics into a new bag (MCAP, metadata version 9) until stopped.
 
     Parameters
@@ -403,6 +404,10 @@ def record(path: str | Path, topics: Sequence[str] = (), *, all_topics: bool = F
         Topics subscribed only once every other subscription has matched its publishers.  A
         publisher that starts when it sees this recorder's subscription (``lpv-bag play
         --wait-for-subscribers``) then cannot start before the other topics are recorded.
+    subscribe_last_when : callable() -> bool, optional
+        Further condition for subscribing ``subscribe_last`` (checked while spinning, e.g. on what
+        ``on_message`` has seen): this side's matches do not tell whether the publishers have
+        matched this recorder's subscriptions yet (until then their messages are not sent here).
 
     Each topic is subscribed with a QoS compatible with all its publishers (reliable if all are,
     transient-local if all are, so latched messages are recorded) and raw, so messages are
@@ -442,7 +447,8 @@ def record(path: str | Path, topics: Sequence[str] = (), *, all_topics: bool = F
             if late:
                 for name in [n for n in subscribe_last if n in recorder.pending]:
                     recorder.subscribe(name)
-            while not recorder.matched() and not stop.is_set():
+            while not (recorder.matched() and (late or subscribe_last_when is None or subscribe_last_when())) \
+                    and not stop.is_set():
                 if time.monotonic() > deadline:
                     say("warning: not every subscription has matched its publishers yet")
                     break

@@ -127,7 +127,7 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
     player: subprocess.Popen[str] | None = None
     stop = threading.Event()
     done = threading.Event()
-    state: dict[str, Any] = {"last_received": None, "error": None, "result": None}
+    state: dict[str, Any] = {"last_received": None, "error": None, "result": None, "model_subscribers": 0}
     store = lpv_typestore()
     diag_type = "diagnostic_msgs/msg/DiagnosticArray"
 
@@ -137,6 +137,8 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
         msg = store.deserialize_cdr(data, diag_type)
         for st in msg.status:
             values = {kv.key: kv.value for kv in st.values}
+            if "model_subscribers" in values:
+                state["model_subscribers"] = int(values["model_subscribers"])
             if "inputs_received" not in values:
                 continue
             state["last_received"] = int(values["inputs_received"])
@@ -151,10 +153,12 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
         try:
             # The input subscribed last: the player starts on seeing it, and by then every output
             # subscription has matched the node's publishers (the first event diagnostic follows
-            # the first input at once and must not be missed).
+            # the first input at once and must not be missed), and the node has reported (in a
+            # diagnostic) that its model publisher has matched this recorder too.
             state["result"] = record(output, topics, overwrite=overwrite, discovery_timeout=timeout, stop=stop,
                                      ready=lambda _names: recorder_ready.set(), on_message=watch, note=say,
-                                     subscribe_last=(topic,))
+                                     subscribe_last=(topic,),
+                                     subscribe_last_when=lambda: state["model_subscribers"] >= 1)
         except BaseException as exc:  # reported by the caller's thread
             state["error"] = exc
             recorder_ready.set()
