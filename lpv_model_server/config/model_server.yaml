@@ -12,4 +12,6 @@ lpv_model_server:
     response_dt: 0.01            # s
     response_rate_hz: 5.0        # Hz
     staleness_timeout: 0.5       # s
+    stuck_timeout: 1.0           # s, an exactly repeated Mach for this long means a stuck source; 0 disables
     qos_depth: 10
+    spin_mode: "wait"            # wait (no CPU when idle) or busy (polls: a whole core, lowest latency)

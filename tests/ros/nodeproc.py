@@ -51,9 +51,10 @@ def write_grid(path: Path) -> Path:
     return path
 
 
-def start_node(grid: Path, domain_id: int, *params: str) -> subprocess.Popen[str]:
-    """The node on ``grid`` with ``-p`` for each of ``params`` ("name:=value")."""
-    args = [str(rosenv.VENV_PYTHON), "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}"]
+def start_node(grid: Path, domain_id: int, *params: str, ros_args: Sequence[str] = ()) -> subprocess.Popen[str]:
+    """The node on ``grid`` with ``-p`` for each of ``params`` ("name:=value"), after ``ros_args``."""
+    args = [str(rosenv.VENV_PYTHON), "-m", "lpv_model_server.ros.node", "--ros-args", *ros_args,
+            "-p", f"grid_file:={grid}"]
     for prm in params:
         args += ["-p", prm]
     return subprocess.Popen(args, env=rosenv.ros_env(ROS_DOMAIN_ID=str(domain_id)), stdout=subprocess.PIPE,

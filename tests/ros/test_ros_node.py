@@ -18,7 +18,9 @@ from typing import Any
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import ListParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
@@ -73,9 +75,11 @@ class Client:
         return self.models[-1]
 
 
-@pytest.fixture
-def running(grid_file: Path, domain_id: int, ros_context: Any) -> Iterator[tuple[Client, subprocess.Popen[str]]]:
-    proc = start_node(grid_file, domain_id, "deadband:=0.0", "out_of_envelope:=hold")
+@pytest.fixture(params=["wait", "busy"])
+def running(grid_file: Path, domain_id: int, ros_context: Any,
+            request: pytest.FixtureRequest) -> Iterator[tuple[Client, subprocess.Popen[str]]]:
+    # Both executor modes (spin_mode): blocking in the middleware's wait, and polling.
+    proc = start_node(grid_file, domain_id, "deadband:=0.0", "out_of_envelope:=hold", f"spin_mode:={request.param}")
     client = Client(ros_context)
     try:
         wait_for(client.executor, lambda: client.pub.get_subscription_count() > 0 and
@@ -157,10 +161,34 @@ def test_bad_grid_file_gives_one_clear_error(tmp_path: Path, domain_id: int, con
 @pytest.mark.parametrize("param,words", [("publish_policy:=bogus", "publish_policy must be one of"),
                                          ("out_of_envelope:=extrapolate", "out_of_envelope must be one of"),
                                          ("deadband:=-1.0", "deadband out of range"),
-                                         ("deadband:=fast", "deadband")])
+                                         ("deadband:=fast", "deadband"),
+                                         ("spin_mode:=spinning", "spin_mode must be one of")])
 def test_bad_start_parameter_gives_one_clear_error(grid_file: Path, domain_id: int, param: str, words: str) -> None:
     proc = start_node(grid_file, domain_id, param)
     _, err = proc.communicate(timeout=TIMEOUT)
     lines = [line for line in err.splitlines() if line.strip()]
     assert proc.returncode == 1 and len(lines) == 1, err
     assert lines[0].startswith("ERROR: bad parameter") and words in lines[0]
+
+
+def test_packaged_parameter_file_declares_every_parameter_and_starts_the_node(grid_file: Path, domain_id: int,
+                                                                              ros_context: Any) -> None:
+    # config/model_server.yaml (installed to the share directory, used by the launch file): the
+    # node's own parameters, each once, and the node serves with it (grid_file given on top).
+    config = Path(__file__).resolve().parents[2] / "lpv_model_server" / "config" / "model_server.yaml"
+    keys = set(yaml.safe_load(config.read_text())["lpv_model_server"]["ros__parameters"])
+    proc = start_node(grid_file, domain_id, ros_args=["--params-file", str(config)])
+    client = Client(ros_context)
+    try:
+        wait_for(client.executor, lambda: client.pub.get_subscription_count() > 0 and
+                 model_subscribers(client.diagnostics) >= 1, "the node's endpoints")
+        assert client.send(0.7, 0).status == StateSpaceModel.STATUS_OK
+        lister = client.node.create_client(ListParameters, "/lpv_model_server/list_parameters")
+        fut = lister.call_async(ListParameters.Request())
+        wait_for(client.executor, fut.done, "the parameter list")
+        declared = set(fut.result().result.names) - {"use_sim_time", "start_type_description_service"}  # (rclpy's)
+        assert keys == declared, keys ^ declared
+    finally:
+        client.node.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=TIMEOUT)

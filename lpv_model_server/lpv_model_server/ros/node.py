@@ -26,7 +26,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -55,7 +55,7 @@ from .wire import ModelSerializer
 __all__ = ["ModelServerNode", "main"]
 
 _CHOICES = {"publish_policy": ("on_change", "rate"), "out_of_envelope": ("clamp", "hold"),
-            "excitation": ("gust", "impulse", "step")}
+            "excitation": ("gust", "impulse", "step"), "spin_mode": ("wait", "busy")}
 
 
 def _desc(text: str, *, lo: float | None = None, hi: float | None = None, integer: bool = False,
@@ -91,6 +91,9 @@ class ModelServerNode(Node):
         p("stuck_timeout", 1.0, _desc("time over which an exactly repeated Mach value means a stuck source (s); "
                                       "0 disables", lo=0.0, hi=3600.0))
         p("qos_depth", 10, _desc("keep-last depth of the topics", lo=1, hi=1000, integer=True, read_only=True))
+        p("spin_mode", "wait", _desc("wait: block until work arrives (no CPU when idle); busy: poll without "
+                                     "blocking, a whole core for the lowest latency (cores that idle deeply "
+                                     "wake slowly)", read_only=True))
         # Values given at start (-p, a YAML file) pass through the same checks as live changes.
         initial = self._validate([self.get_parameter(name) for name in (*_CHOICES, "response_horizon")])
         if not initial.successful:
@@ -366,6 +369,23 @@ class ModelServerNode(Node):
         self.pub_diag.publish(arr)
 
 
+def _spin_busy(node: Node) -> None:
+    """Serve without ever blocking in the middleware's wait (``spin_mode`` busy).
+
+    At 100 Hz input the cores idle between inputs, and on machines whose cores wake slowly from
+    idle (virtual machines, deep C-states) the wake-up and the cold caches cost more than the
+    callback: the Mach callback takes about 0.6 ms after 10 ms of idle against 0.06 ms back to
+    back (bench/bench_node.py).  Polling keeps the node's core awake, at the price of that core.
+    """
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.0)
+    finally:
+        executor.shutdown()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point (``model_server`` console script, ``ros2 run lpv_model_server model_server``)."""
     rclpy.init(args=list(argv) if argv is not None else None)
@@ -377,7 +397,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # of the collector's generations, so a full collection never walks it while serving.
         gc.collect()
         gc.freeze()
-        rclpy.spin(node)
+        if node.get_parameter("spin_mode").value == "busy":
+            _spin_busy(node)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (LpvError, OSError) as exc:
