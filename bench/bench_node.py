@@ -52,6 +52,11 @@ Measured:
 Goals (from the issue): p99 < 2 ms at 100 Hz (judged on both latencies); compute per update < 10 %
 of the latency (p50 of compute vs p50 of latency, both at 100 Hz); RSS growth < 2 MB over the updates.
 
+``--spin busy`` runs node and echo with polling executors (the node's ``spin_mode`` parameter:
+``spin_once(timeout_sec=0)`` in a loop, never blocking in the middleware's wait): their cores never
+idle, so no wake-up and no cold caches, at the price of a whole core each; the target not being
+measured is stopped (SIGSTOP) meanwhile, so that it does not take a core from the other.
+
 ``--cpu-latency-us 0`` measures the machine as a latency-critical target is set up: a PM QoS
 CPU-latency request (what cyclictest and tuned's latency-performance profile do) keeps idle cores
 out of deep idle states, which on these VMs (cpuidle haltpoll) is what makes code run several times
@@ -117,13 +122,18 @@ def _template_model(grid_file: str) -> Any:
     return model_to_msg(sched, status=0, grid_id=grid_id(grid), modes=mode_summary(grid, sched))
 
 
-def _spin(node: Any) -> int:
-    """Spin a child process's node until SIGINT or shutdown, then clean up; the exit code."""
+def _spin(node: Any, busy: bool = False) -> int:
+    """Spin a child process's node until SIGINT or shutdown (polling with ``busy``), then clean up."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from lpv_model_server.ros.node import _spin_busy
+
     try:
-        rclpy.spin(node)
+        if busy:
+            _spin_busy(node)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -132,7 +142,7 @@ def _spin(node: Any) -> int:
     return 0
 
 
-def role_echo(grid_file: str) -> int:
+def role_echo(grid_file: str, busy: bool) -> int:
     """The baseline: Float64 in (raw), the StateSpaceModel serialised once out, with mach and stamp written."""
     import rclpy
     from rclpy.serialization import serialize_message
@@ -158,7 +168,7 @@ def role_echo(grid_file: str) -> int:
         pub.publish(bytes(buf))
 
     node.create_subscription(Float64, topic_in, on_mach, _qos(NODE_QOS_DEPTH), raw=True)
-    return _spin(node)
+    return _spin(node, busy)
 
 
 def _wait_matched(counts: list[Any], what: str) -> None:
@@ -352,7 +362,7 @@ class Phase:
 
 
 class Bench:
-    def __init__(self, grid: Path, env: dict[str, str], tmp: Path) -> None:
+    def __init__(self, grid: Path, env: dict[str, str], tmp: Path, spin: str) -> None:
         from lpv_model_server.io import load_grid
 
         self.lo, self.hi = load_grid(grid).envelope
@@ -360,8 +370,9 @@ class Bench:
         me = str(Path(__file__).resolve())
         self.targets = {
             "node": Child([PYTHON, "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}",
-                           "-p", "deadband:=0.0"], env, tmp / "node.log", pipes=False),
-            "echo": Child([PYTHON, me, "--role", "echo", "--grid", str(grid)], env, tmp / "echo.log", pipes=False),
+                           "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}"], env, tmp / "node.log", pipes=False),
+            "echo": Child([PYTHON, me, "--role", "echo", "--grid", str(grid), "--spin", spin], env,
+                          tmp / "echo.log", pipes=False),
         }
         self.sub = Child([PYTHON, me, "--role", "sub"], env, tmp / "sub.log", pipes=True)
         self.pub = Child([PYTHON, me, "--role", "pub"], env, tmp / "pub.log", pipes=True)
@@ -369,9 +380,19 @@ class Bench:
             if child.expect(STARTUP_TIMEOUT) != "ready":
                 raise SystemExit(f"bench: {child.proc.args} did not come up")
         self.k = 0
+        # Polling targets would take a core each even while not measured: the one not measured is
+        # stopped (SIGSTOP) meanwhile, so that each is measured on the machine the other had.
+        self.pause_idle = spin == "busy"
+
+    def _only(self, target: str) -> None:
+        for name, child in self.targets.items():
+            if child.proc.poll() is None:
+                child.proc.send_signal(signal.SIGCONT if name == target else signal.SIGSTOP)
 
     def run(self, target: str, rate: float, n: int) -> Phase:
         pid = self.targets[target].proc.pid
+        if self.pause_idle:
+            self._only(target)
         self.k += 1
         sent_file, recv_file = self.tmp / f"sent{self.k}.npz", self.tmp / f"recv{self.k}.npz"
         rss0 = vm_rss_mb(pid)
@@ -411,6 +432,9 @@ class Bench:
                      lat_reader, 100.0 * (cpu1 - cpu0) / (w1 - w0), rss0, rss1)
 
     def stop(self) -> None:
+        for child in self.targets.values():
+            if child.proc.poll() is None:
+                child.proc.send_signal(signal.SIGCONT)
         for child in (self.pub, self.sub, *self.targets.values()):
             child.stop()
 
@@ -579,9 +603,12 @@ def main() -> int:
                     help="hold a PM QoS CPU-latency request of US microseconds (/dev/cpu_dma_latency, needs root) "
                          "for the whole run: idle cores then stay in shallow idle states, as on a tuned real-time "
                          "target; applies to every process of the machine, node and echo alike")
+    ap.add_argument("--spin", choices=("wait", "busy"), default="wait",
+                    help="executor mode of node and echo alike (the node's spin_mode parameter): wait blocks "
+                         "in the middleware between inputs, busy polls (a whole core each)")
     args = ap.parse_args()
     if args.role == "echo":
-        return role_echo(str(args.grid))
+        return role_echo(str(args.grid), args.spin == "busy")
     if args.role == "pub":
         return role_pub()
     if args.role == "sub":
@@ -603,9 +630,10 @@ def main() -> int:
         grid = args.grid or build_grid(tmp)
         print(f"grid {grid}, ROS_DOMAIN_ID {domain}, windows {window:g} s, {updates} updates for RSS, "
               f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, PM QoS CPU latency "
-              f"{'not requested' if qos_fd is None else f'{args.cpu_latency_us} us (held)'}", flush=True)
+              f"{'not requested' if qos_fd is None else f'{args.cpu_latency_us} us (held)'}, "
+              f"spin {args.spin} (node and echo)", flush=True)
         comp = measure_compute(grid, domain, 2000 if args.quick else 20000)
-        bench = Bench(grid, env, tmp)
+        bench = Bench(grid, env, tmp, args.spin)
         try:
             for target in ("node", "echo"):  # warm-up (first messages allocate, JIT-free but cache-cold)
                 bench.run(target, 100.0, 200)
