@@ -21,10 +21,14 @@ from lpv_model_server import (
 
 @pytest.fixture
 def model() -> StateSpaceModel:
+    # Seeded (control.rss draws from numpy's global random state, which made this model depend on
+    # the tests run before it: one in a few dozen such draws is ill conditioned enough that no
+    # double-precision evaluation, python-control's included, agrees to 1e-10 elementwise).
     rng = np.random.default_rng(8)
-    s = control.rss(10, 3, 2)
-    s = control.ss(np.asarray(s.A), rng.standard_normal((10, 2)), rng.standard_normal((3, 10)), 0)
-    return StateSpaceModel(s.A, s.B, s.C, 0.1 * rng.standard_normal((3, 2)), rng.standard_normal((10, 1)))
+    a = rng.standard_normal((10, 10)) / np.sqrt(10)
+    a -= (np.max(np.linalg.eigvals(a).real) + 0.2) * np.eye(10)
+    return StateSpaceModel(a, rng.standard_normal((10, 2)), rng.standard_normal((3, 10)),
+                           0.1 * rng.standard_normal((3, 2)), rng.standard_normal((10, 1)))
 
 
 def ref_sys(m: StateSpaceModel, *, d: bool = True) -> control.StateSpace:
