@@ -377,11 +377,20 @@ def _spin_busy(node: Node) -> None:
     callback: the Mach callback takes about 0.6 ms after 10 ms of idle against 0.06 ms back to
     back (bench/bench_node.py).  Polling keeps the node's core awake, at the price of that core.
     """
+    if not rclpy.ok():
+        return
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.0)
+            try:
+                executor.spin_once(timeout_sec=0.0)
+            except Exception:
+                # A signal can shut the context down between the check and the next wait set
+                # (rclpy then raises RCLError "context is not valid"): that is the normal end.
+                if rclpy.ok():
+                    raise
+                break
     finally:
         executor.shutdown()
 
@@ -410,6 +419,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # A bad parameter given at start (--ros-args -p / a YAML file): rclpy names the parameter.
         print(f"ERROR: bad parameter: {exc}", file=sys.stderr)
         code = 1
+    except Exception:
+        # SIGINT/SIGTERM while the node is being set up shuts the context down under it (rclpy then
+        # raises RCLError "context is invalid" from whatever it was creating): a normal end.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
