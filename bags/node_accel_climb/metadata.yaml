@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 40513443405
+    nanoseconds: 41472028443
   files:
   - duration:
-      nanoseconds: 40513443405
-    message_count: 4156
+      nanoseconds: 41472028443
+    message_count: 4157
     path: node_accel_climb.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797284619222536884
-  message_count: 4156
+      nanoseconds_since_epoch: 1797293673984670279
+  message_count: 4157
   relative_file_paths:
   - node_accel_climb.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797284619222536884
+    nanoseconds_since_epoch: 1797293673984670279
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 4000
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: lpv_msgs/msg/WingTipResponse
       type_description_hash: 
         RIHS01_21d65a618a69f5691a56335f1f778ce6a754da4f81194c1ddc43e37dc3ffbc89
-  - message_count: 42
+  - message_count: 43
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
