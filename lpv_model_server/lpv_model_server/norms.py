@@ -601,13 +601,8 @@ def _square_reduced_eigenvalues(h: FloatArray, kernels: ModuleType | None = None
         # (Compiled, N is formed up to a larger size: the product runs on one thread, see _one_blas_thread.)
         w_mat, knorm, status = kernels.square_reduced(h, _start_vector(n2, 0.0), n2 <= 2 * _SQUARE_EXPLICIT_MAX,
                                                       _ISOTROPY_TOL)
-        if status == kernels.SQUARE_OK:
-            mu_k = np.linalg.eigvals(w_mat)
-            return (np.asarray(mu_k, dtype=complex), float(knorm)) if np.all(np.isfinite(mu_k)) else None
-        if status == kernels.SQUARE_ZERO:
-            return np.zeros(n, dtype=complex), 0.0
-        if status == kernels.SQUARE_LOST:
-            return None
+        if status != kernels.SQUARE_RESTART:
+            return _compiled_square_eigenvalues(kernels, w_mat, float(knorm), status, n)
     if explicit:
         nmat = _product(h, h)
         nnorm = float(np.linalg.norm(nmat))
@@ -675,6 +670,21 @@ def _square_reduced_eigenvalues(h: FloatArray, kernels: ModuleType | None = None
     if not np.all(np.isfinite(mu)):
         return None
     return np.asarray(mu, dtype=complex), nnorm
+
+
+def _compiled_square_eigenvalues(kernels: ModuleType, w_mat: FloatArray, nnorm: float, status: int,
+                                 n: int) -> tuple[ComplexArray, float] | None:
+    """``(mu, ||N||_F)`` from :func:`._hinf_kernels.square_reduced`'s ``(W, ||N||_F, status)``, or ``None``
+    (lost structure, or an early invariant subspace: the caller takes another way)."""
+    if status == kernels.SQUARE_ZERO:
+        return np.zeros(n, dtype=complex), 0.0
+    if status != kernels.SQUARE_OK:
+        return None
+    # (scipy's dgeev: the LAPACK the kernels use, rather than numpy's second copy of it)
+    wr, wi, _, _, info = scipy.linalg.lapack.dgeev(w_mat, compute_vl=0, compute_vr=0)
+    if info != 0 or not (np.all(np.isfinite(wr)) and np.all(np.isfinite(wi))):
+        return None
+    return wr + 1j * wi, nnorm
 
 
 def _hamiltonian_axis_frequencies(h: FloatArray, kernels: ModuleType | None = None) -> FloatArray:
@@ -1075,15 +1085,11 @@ def _hinf_shifted(ash: FloatArray, bm: FloatArray, cm: FloatArray, dm: FloatArra
         if lb >= 0.0:
             if lb == 0.0:
                 return 0.0
-            if status == kernels.SQUARE_OK:
-                # (scipy's dgeev: the LAPACK the kernels use, rather than numpy's second copy of it)
-                wr_w, wi_w, _, _, info_w = scipy.linalg.lapack.dgeev(w_mat, compute_vl=0, compute_vr=0)
-                if info_w == 0 and np.all(np.isfinite(wr_w)) and np.all(np.isfinite(wi_w)):
-                    w = _axis_frequencies_of_square(wr_w + 1j * wi_w, float(nnorm))
-                    if w.size == 0:
-                        return lb  # certified: H((1 + 2 tol) lb) has no imaginary-axis eigenvalue
-            elif status == kernels.SQUARE_ZERO:
-                w = np.zeros(n)
+            res = _compiled_square_eigenvalues(kernels, w_mat, float(nnorm), status, n)
+            if res is not None:
+                w = _axis_frequencies_of_square(*res)
+                if w.size == 0:
+                    return lb  # certified: H((1 + 2 tol) lb) has no imaginary-axis eigenvalue
             # (otherwise w stays None: the loop below takes the general path on the same H)
             fr = _CompiledResponse(kernels, system, tuple(modal))
     if fr is None:

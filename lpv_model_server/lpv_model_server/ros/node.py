@@ -382,15 +382,10 @@ def _spin_busy(node: Node) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
+        # (A signal between the check and the next wait set makes spin_once raise RCLError "context
+        # is not valid": main() takes that as the normal end, as during set-up.)
         while rclpy.ok():
-            try:
-                executor.spin_once(timeout_sec=0.0)
-            except Exception:
-                # A signal can shut the context down between the check and the next wait set
-                # (rclpy then raises RCLError "context is not valid"): that is the normal end.
-                if rclpy.ok():
-                    raise
-                break
+            executor.spin_once(timeout_sec=0.0)
     finally:
         executor.shutdown()
 
@@ -420,8 +415,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ERROR: bad parameter: {exc}", file=sys.stderr)
         code = 1
     except Exception:
-        # SIGINT/SIGTERM while the node is being set up shuts the context down under it (rclpy then
-        # raises RCLError "context is invalid" from whatever it was creating): a normal end.
+        # SIGINT/SIGTERM shuts the context down under whatever rclpy was creating (set-up, the busy
+        # loop's next wait set): RCLError "context is invalid", a normal end.
         if rclpy.ok():
             raise
     finally:
