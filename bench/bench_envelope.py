@@ -6,7 +6,7 @@ Sets (the physics model of the gtm-like wing, n = 42 states):
 * a 40 x 25 set: 40 Mach numbers evenly in 0.5..0.88 x 25 altitudes evenly in 9..13 km, p = 1000;
 * for the growth with p, the same family on 10 x 5 and 20 x 10 points.
 
-Each is built as ``lpv-grid build --delta 5 --criterion interpolation --energy 0.9 --allow-inconsistent`` would
+Each is built as ``lpv-grid build --delta 5 --criterion interpolation --energy 0.9`` would
 (``build_grid``), with the time of each stage (generation, modal form, alignment, grid
 reduction, CMCA and the reduced grid, writing the grid file and JSON); the growth exponent of
 each stage is the least-squares slope of log t against log p.
@@ -34,8 +34,7 @@ from lpv_model_server.io import model_set_hash, save_grid
 from lpv_model_server.physics import generate_model_set, load_wing
 from lpv_model_server.pipeline import build_grid
 
-#: delta 5 drops points of the 50-state default (at 0.5 it keeps them all); inconsistent faces of the lag
-#: modes (see the README's "Known limit") do not stop the benchmark.
+#: delta 5 drops points of the 50-state default (at 0.5 it keeps them all).
 SETTINGS: dict[str, Any] = {"norm": "h2", "delta": 5.0, "criterion": "interpolation", "energy": 0.9}
 
 
@@ -66,7 +65,7 @@ def _staged(ms: ModelSet, out: Path) -> dict[str, float]:
     times["max_error"] = float(red.max_error)
     times["faces"] = float(len(aligned.inconsistent_faces))
     # the same result as the library's one call
-    ref = build_grid(ms, source_hash=model_set_hash(ms), allow_inconsistent=True, **SETTINGS)
+    ref = build_grid(ms, source_hash=model_set_hash(ms), **SETTINGS)
     assert ref.reduction.retained == red.retained and ref.cmca.retained == costs.retained
     return times
 

@@ -6,6 +6,11 @@ axes; modes 0 and 1 cross in frequency along axis 0, modes 2 and 3 along the las
 fixed random vectors, slowly tilted over the grid.  Every point's model is the block-diagonal
 realisation of these modes in a random dense basis of its own (``x = T z``, ``T`` well
 conditioned), so that modal form sees nothing of the identities.
+
+With ``real=r``, ``r`` weakly observable real modes are added (like aerodynamic lag roots): their
+eigenvalues vary smoothly and never meet (:func:`real_truth`), their residues are 1e-3 of the
+oscillatory modes' and point in a new random direction at every point, so that eq. (12) cannot
+tell them apart.
 """
 
 from __future__ import annotations
@@ -41,7 +46,15 @@ def truth(grid: ParameterGrid) -> np.ndarray:
     return -zeta * omega + 1j * omega * np.sqrt(1.0 - zeta ** 2)
 
 
-def modal_set(axes: dict[str, Sequence[float]], *, seed: int = 0, corrupt: int | None = None) -> ModelSet:
+def real_truth(grid: ParameterGrid, count: int) -> np.ndarray:
+    """True real eigenvalues ``(p, count)`` of the weakly observable real modes, in decreasing order."""
+    u = (grid.points - [v[0] for v in grid.values]) / [max(v[-1] - v[0], 1e-300) for v in grid.values]
+    scale = 1.0 + 0.3 * u[:, 0] + 0.2 * u[:, -1]
+    return -np.outer(scale, 2.0 + 3.0 * np.arange(count)) - 0.4 * np.outer(u[:, 0] * u[:, -1], np.arange(count))
+
+
+def modal_set(axes: dict[str, Sequence[float]], *, seed: int = 0, corrupt: int | None = None,
+              real: int = 0) -> ModelSet:
     """The set on ``axes`` (2 inputs, 1 disturbance, 5 outputs, no rigid states).
 
     ``corrupt``: at this flat point, the input and output shapes of modes 0 and 2 are exchanged
@@ -56,7 +69,8 @@ def modal_set(axes: dict[str, Sequence[float]], *, seed: int = 0, corrupt: int |
     tilt_b = 0.05 * (rng.normal(size=(N_MODES, nu + nw)) + 1j * rng.normal(size=(N_MODES, nu + nw)))
     tilt_c = 0.05 * (rng.normal(size=(N_MODES, ny)) + 1j * rng.normal(size=(N_MODES, ny)))
     models = []
-    n = 2 * N_MODES
+    n = 2 * N_MODES + real
+    lags = real_truth(grid, real)
     for i in range(grid.size):
         s = float(np.mean(grid.multi_index(i)))
         beta, gamma = b0 + s * tilt_b, c0 + s * tilt_c
@@ -70,6 +84,10 @@ def modal_set(axes: dict[str, Sequence[float]], *, seed: int = 0, corrupt: int |
             a[o:o + 2, o:o + 2] = [[lam[i, j].real, lam[i, j].imag], [-lam[i, j].imag, lam[i, j].real]]
             bw[o], bw[o + 1] = 2.0 * beta[j].real, -2.0 * beta[j].imag
             c[:, o], c[:, o + 1] = gamma[j].real, gamma[j].imag
+        for k in range(real):
+            o = 2 * N_MODES + k
+            a[o, o] = lags[i, k]
+            bw[o], c[:, o] = 1e-3 * rng.normal(size=nu + nw), 1e-3 * rng.normal(size=ny)
         t = np.eye(n) + 0.3 * rng.normal(size=(n, n)) / np.sqrt(n)
         ti = np.linalg.inv(t)
         models.append(StateSpaceModel(t @ a @ ti, t @ bw[:, :nu], c @ ti, None, t @ bw[:, nu:]))

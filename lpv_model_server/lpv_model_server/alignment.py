@@ -17,6 +17,27 @@ Two matching strategies:
     takes the nearest mode of point ``i + 1`` not yet taken.  (Algorithm 1 is
     only a figure in the paper; a pure row-wise arg-min could assign one
     mode twice, so each match removes the chosen mode.)
+
+Real (1x1) modes, such as aerodynamic lag roots and divergence, follow one of two rules:
+
+``"distance"``
+    Matched by eq. (12) like the complex pairs (Algorithm 1 as in the paper).  Where a strongly
+    observable real root moves through weakly observable ones (the divergence root of the
+    default aircraft passing its lag roots), the distance follows the mode's character from one
+    eigenvalue branch to the next.
+``"order"``
+    Matched by the order of their eigenvalues: the ``k``-th largest real eigenvalue at one point
+    to the ``k``-th largest at its neighbour.  Two real eigenvalues of a real matrix family do
+    not pass through each other generically: where they meet they become a complex pair (which
+    alignment refuses as mode veering), otherwise they veer apart.  So the order is a labelling
+    that is continuous along every path of the grid, and consistent around every face by
+    construction, which eq. (12) is not for weakly observable real modes: their distances are
+    all about the size of their residues and do not tell them apart (on the gtm-like-envelope
+    set, 16 faces among the lag roots were inconsistent under ``"distance"``, none under
+    ``"order"``).
+``"auto"`` (default) takes ``"distance"`` on a grid whose graph is a path or a tree (1-D: no
+faces, the paper's algorithm unchanged) and ``"order"`` on a grid with faces (two or more axes
+of two or more values).
 """
 
 from __future__ import annotations
@@ -42,6 +63,7 @@ __all__ = ["AlignmentResult", "align_modes", "auto_sigma", "edge_distances", "pe
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 Strategy = Literal["assignment", "greedy"]
+RealModes = Literal["auto", "distance", "order"]
 
 #: A match is flagged ambiguous when the second-best distance is below this multiple of the best.
 AMBIGUITY_RATIO = 1.5
@@ -82,6 +104,8 @@ class AlignmentResult:
         The elementary faces whose matchings do not compose to the identity: ``{"axes": [r, s],
         "cell": multi-index of the lowest corner, "points": the four flat numbers in cycle order,
         "modes": aligned modes that do not come back to themselves}``.  Empty on a 1-D grid.
+    real_modes : str
+        The rule the real (1x1) modes were matched by, ``"distance"`` or ``"order"`` (module docstring).
     """
 
     models: tuple[ModalModel, ...]
@@ -98,6 +122,7 @@ class AlignmentResult:
     grid: ParameterGrid | None = None
     parents: NDArray[np.intp] | None = None
     inconsistent_faces: tuple[dict[str, object], ...] = ()
+    real_modes: str = "distance"
 
     @property
     def n_modes(self) -> int:
@@ -222,6 +247,22 @@ def _blocks_to_arrays(mm: ModalModel, order: NDArray[np.intp], beta: ComplexArra
     return m.a[np.ix_(idx, idx)], bw, c
 
 
+def _by_order(perm: NDArray[np.intp], ref: _ModeData, ref_order: NDArray[np.intp], own: _ModeData,
+              own_order: NDArray[np.intp]) -> NDArray[np.intp]:
+    """``perm`` with its real modes re-matched by rank: the ``k``-th largest real eigenvalue of ``ref``
+    (modes in ``ref_order``) to the ``k``-th largest of ``own`` (modes in ``own_order``).
+
+    ``perm[j]`` is the position in ``own_order`` of the mode matched to ``ref``'s ``j``-th; the
+    complex pairs keep their match.  Ties keep the given order (stable sort).
+    """
+    out = perm.copy()
+    ref_lam, own_lam = ref[0][ref_order].real, own[0][own_order].real
+    rows = np.flatnonzero(ref[3][ref_order] == 1)
+    cols = np.flatnonzero(own[3][own_order] == 1)
+    out[rows[np.argsort(-ref_lam[rows], kind="stable")]] = cols[np.argsort(-own_lam[cols], kind="stable")]
+    return out
+
+
 def _assign(dist: FloatArray, strategy: Strategy, where: str) -> NDArray[np.intp]:
     m = dist.shape[0]
     if strategy == "assignment":
@@ -330,13 +371,15 @@ def _walk(p: int, edges: NDArray[np.intp], tree: Sequence[int]) -> list[tuple[in
 
 
 def _face_checks(grid: ParameterGrid, edges: NDArray[np.intp], dist: FloatArray, perms: NDArray[np.intp],
-                 tree: set[int], strategy: Strategy) -> list[dict[str, object]]:
+                 tree: set[int], strategy: Strategy, data: Sequence[_ModeData] | None) -> list[dict[str, object]]:
     """Every elementary face whose edge matchings, composed around it, are not the identity.
 
     On each edge the modes are matched again (``strategy``) with both points in aligned order; on a
     tree edge that matching is the identity by construction.  Going round the face (``i00 -> i10 ->
     i11 -> i01 -> i00``) the four matchings must compose to the identity: otherwise the aligned
     labels disagree on some edge of the face, and interpolation across it would mix modes.
+    With ``data`` (the points' mode data: real modes matched by order), the real modes of each edge
+    are matched by rank, as in the walk.
     """
     where = {(int(i), int(j)): e for e, (i, j, _a) in enumerate(edges)}
     aligned: dict[int, NDArray[np.intp]] = {}
@@ -352,6 +395,8 @@ def _face_checks(grid: ParameterGrid, edges: NDArray[np.intp], dist: FloatArray,
             else:
                 d = dist[e][np.ix_(perms[lo], perms[hi])]
                 aligned[e] = _assign(d, strategy, f"edge {lo}-{hi}: ")
+                if data is not None:
+                    aligned[e] = _by_order(aligned[e], data[lo], perms[lo], data[hi], perms[hi])
         fwd = aligned[e]
         if i < j:
             return fwd
@@ -375,7 +420,8 @@ def _face_checks(grid: ParameterGrid, edges: NDArray[np.intp], dist: FloatArray,
 def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2", sigma: float | None = None,
                 strategy: Strategy = "assignment", inputs: Inputs = "all",
                 ambiguity_ratio: float = AMBIGUITY_RATIO, tol: float = 1e-8, grid: ParameterGrid | None = None,
-                distances: ArrayLike | None = None, executor: Executor = IN_PROCESS) -> AlignmentResult:
+                distances: ArrayLike | None = None, executor: Executor = IN_PROCESS,
+                real_modes: RealModes = "auto") -> AlignmentResult:
     """Align the aeroelastic modes of every grid point, Algorithm 1 / eq. (12), over the grid graph.
 
     The distances of eq. (12) between every mode pair of every two neighbouring points (one step
@@ -416,6 +462,10 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
     executor : Executor, keyword-only
         Where the modal forms (of a ModelSet) and the edges' distance matrices are computed, one
         call per point / edge (:mod:`.distributed`; in process by default).
+    real_modes : {"auto", "distance", "order"}, keyword-only
+        How the real (1x1) modes are matched (module docstring): by eq. (12), by the order of
+        their eigenvalues, or (``"auto"``) by distance on a grid without faces and by order on one
+        with faces.
 
     Returns
     -------
@@ -443,6 +493,8 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
         pg = ParameterGrid({"point": np.arange(len(modal), dtype=float)})
     if pg.size != len(modal):
         raise InvalidValueError(f"the grid has {pg.size} points but {len(modal)} models were given")
+    if real_modes not in ("auto", "distance", "order"):
+        raise InvalidValueError(f"real_modes={real_modes!r}; expected 'auto', 'distance' or 'order'")
     is_auto = sigma is None
     sig = auto_sigma(modal) if sigma is None else float(sigma)
     top = max(float(np.max(mm.eigenvalues.real)) if mm.n_modes else -np.inf for mm in modal)
@@ -462,7 +514,10 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
         if dist.shape != (len(edges), m, m):
             raise InvalidValueError(f"distances have shape {dist.shape} but should be ({len(edges)}, {m}, {m}) "
                                     "(one m x m matrix per grid edge)")
-    if len(edges) == p - 1:  # the grid graph is a tree (a 1-D path, or axes of one value): nothing to choose
+    is_tree = len(edges) == p - 1  # a 1-D path, or axes of one value: no faces
+    rule = ("distance" if is_tree else "order") if real_modes == "auto" else real_modes
+    by_order = rule == "order"
+    if is_tree:  # nothing to choose
         tree = list(range(len(edges)))
     else:
         certainty = np.array([np.min(_margins(d, _assign(d, "assignment", ""))[1]) if m else np.inf for d in dist])
@@ -481,6 +536,8 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
         cur = modal[v]
         d = dist[e] if u < v else dist[e].T  # rows: u's own modes, columns: v's own modes
         perm = _assign(d[perms[u]], strategy, where)
+        if by_order:
+            perm = _by_order(perm, data[u], perms[u], data[v], np.arange(m, dtype=np.intp))
         perms[v], parents[v] = perm, u
         costs[v], margins[v] = _margins(d[perms[u]], perm)
         _lam, beta, gamma, own_sizes = data[v]
@@ -490,11 +547,11 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
         a, bw, c = _blocks_to_arrays(cur, perm, *vectors[v])
         aligned[v] = _rebuild(cur, perm, a, bw, c)
     done = tuple(mm for mm in aligned if mm is not None)
-    faces = _face_checks(pg, edges, dist, perms, set(tree), strategy)
+    faces = _face_checks(pg, edges, dist, perms, set(tree), strategy, data if by_order else None)
     eig = np.stack([mm.eigenvalues for mm in done]) if m else np.zeros((p, 0), dtype=complex)
     param = np.array([mm.parameter for mm in done])
     return AlignmentResult(done, param, perms, eig, costs, margins, margins < ambiguity_ratio,
-                           metric, sig, is_auto, strategy, pg, parents, tuple(faces))
+                           metric, sig, is_auto, strategy, pg, parents, tuple(faces), rule)
 
 
 def _has_modes(modal: Sequence[ModalModel]) -> bool:

@@ -14,7 +14,7 @@ import numpy as np
 
 from ._blas import single_blas_thread
 from ._version import __version__
-from .alignment import AlignmentResult, Strategy, align_modes
+from .alignment import AlignmentResult, RealModes, Strategy, align_modes
 from .distributed import CONNECT_TIMEOUT_S, open_executor
 from .errors import AlignmentError, InvalidValueError
 from .gridding import Criterion, GridReduction, agssd
@@ -64,7 +64,7 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
                strategy: Strategy = "assignment", variant: Variant = "sigma",
                source_hash: str | None = None, progress: Progress = _noop,
                allow_inconsistent: bool = False, scheduler: str | None = None, workers: int | None = None,
-               connect_timeout: float = CONNECT_TIMEOUT_S) -> BuildResult:
+               connect_timeout: float = CONNECT_TIMEOUT_S, real_modes: RealModes = "auto") -> BuildResult:
     """Run the whole offline pipeline on a model set.
 
     Parameters
@@ -99,6 +99,9 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         raises) and :mod:`.distributed`; the result is the same either way.
     connect_timeout : float, keyword-only
         With ``scheduler``: seconds to wait for it to answer and for a first worker.
+    real_modes : {"auto", "distance", "order"}, keyword-only
+        How alignment matches the real (1x1) modes (:mod:`.alignment`): on a 1-D grid ``"auto"``
+        is the paper's eq. (12), on a grid with faces the order of the real eigenvalues.
 
     Returns
     -------
@@ -113,7 +116,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         raise InvalidValueError("give exactly one of n_modes and energy")
     with open_executor(scheduler=scheduler, workers=workers, progress=progress, timeout=connect_timeout) as ex:
         modal = modal_form_set(models, executor=ex)
-        aligned = align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid, executor=ex)
+        aligned = align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid, executor=ex,
+                              real_modes=real_modes)
         if aligned.inconsistent_faces and not allow_inconsistent:
             raise AlignmentError(f"{len(aligned.inconsistent_faces)} elementary face(s) of the grid are inconsistent "
                                  "(the mode matchings around them do not compose to the identity): "
@@ -141,6 +145,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         "sigma": float(aligned.sigma),
         "sigma_auto": bool(aligned.sigma_auto),
         "strategy": strategy,
+        # 1-D grid files built by the paper's rule keep their bytes (and grid_id) of before this key.
+        **({"real_modes": aligned.real_modes} if nd or aligned.real_modes != "distance" else {}),
         "cmca_variant": variant,
         "cmca_n_modes": n_modes,
         "cmca_energy": energy,
@@ -186,6 +192,7 @@ def summary(result: BuildResult, *, grid_id: str | None = None) -> dict[str, Any
         "retained_points_values": [list(grid.point(i)) for i in red.retained],
         "aligned_eigenvalues": pairs.tolist(),
         "alignment_parents": [int(v) for v in (al.parents if al.parents is not None else [])],
+        "real_modes": al.real_modes,
         "inconsistent_faces": [dict(f) for f in al.inconsistent_faces],
         "max_interpolation_error": {"value": float(red.max_error),
                                     "point": None if red.max_error_point < 0 else {

@@ -49,17 +49,23 @@ def test_envelope_preset_is_table_1_mach_by_altitudes_around_cruise(envelope: Pa
 def test_build_inspect_sweep_report(envelope: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, js = tmp_path / "grid.npz", tmp_path / "summary.json"
     # With the unsteady (minimum-state) aerodynamics of the default wing, the eq. (12) distances of its
-    # real lag modes do not tell them apart reliably, and the face check finds it: the build stops unless
-    # told to go on, and every inconsistent face involves lag (real, 1 x 1) modes only.
-    assert main(["build", str(envelope), "--delta", "5", "--energy", "0.9", "-o", str(out), "--quiet"]) == 1
-    assert not out.exists()
-    assert main(["build", str(envelope), "--delta", "5", "--energy", "0.9", "-o", str(out), "--json", str(js),
-                 "--quiet", "--allow-inconsistent"]) == 0
-    s = json.loads(js.read_text())
+    # real lag modes do not tell them apart: matched by distance, the face check finds inconsistent faces,
+    # all of them among real (1 x 1) modes, and the build stops unless told to go on ...
     ms = load_model_set(envelope)
-    ref = build_grid(ms, delta=5.0, energy=0.9, allow_inconsistent=True)
-    sizes = ref.alignment.models[0].block_sizes
-    assert s["inconsistent_faces"] and all(sizes[k] == 1 for f in s["inconsistent_faces"] for k in f["modes"])
+    cmd = ["build", str(envelope), "--delta", "5", "--energy", "0.9", "-o", str(out), "--quiet"]
+    assert main([*cmd, "--real-modes", "distance"]) == 1
+    assert not out.exists()
+    by_distance = build_grid(ms, delta=5.0, energy=0.9, allow_inconsistent=True, real_modes="distance")
+    sizes = by_distance.alignment.models[0].block_sizes
+    assert by_distance.alignment.inconsistent_faces
+    assert all(sizes[k] == 1 for f in by_distance.alignment.inconsistent_faces for k in f["modes"])
+    # ... while by default (real modes by the order of their eigenvalues on a grid with faces) every face
+    # is consistent and the build needs no --allow-inconsistent.
+    assert main([*cmd, "--json", str(js)]) == 0
+    s = json.loads(js.read_text())
+    ref = build_grid(ms, delta=5.0, energy=0.9)
+    assert s["inconsistent_faces"] == [] and s["real_modes"] == "order"
+    assert load_grid(out).provenance["real_modes"] == "order"
     assert s["axes"] == ms.grid.as_dict()
     assert s["retained"] == {n: list(r) for n, r in zip(ms.grid.names, ref.reduction.retained_axes, strict=True)}
     assert np.array(s["aligned_eigenvalues"]).shape == (*ms.shape, ref.alignment.n_modes, 2)

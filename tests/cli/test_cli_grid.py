@@ -140,3 +140,22 @@ def load_model_set_names(path: Path) -> tuple[str, ...]:
     from lpv_model_server.io import load_model_set
 
     return load_model_set(path)[0].output_names
+
+
+def test_real_modes_rule_is_recorded_only_when_it_is_not_the_papers(tmp_path: Path) -> None:
+    # 1-D: by default every mode is matched by eq. (12), and the grid file is byte for byte the one of
+    # an explicit --real-modes distance (no new provenance key, so 1-D grid ids stay as they were);
+    # --real-modes order is recorded, and `report` re-runs the build with it.
+    from nd_sets import modal_set
+
+    path = tmp_path / "m.npz"
+    save_model_set(modal_set({"mach": np.linspace(0.5, 0.9, 9)}, real=3), path)
+    files = {}
+    for rule in ("auto", "distance", "order"):
+        files[rule] = tmp_path / f"{rule}.npz"
+        assert main(["build", str(path), "--delta", "0.5", "--modes", "4", "--real-modes", rule,
+                     "-o", str(files[rule]), "--quiet"]) == 0
+    assert files["auto"].read_bytes() == files["distance"].read_bytes()
+    assert "real_modes" not in load_grid(files["auto"]).provenance
+    assert load_grid(files["order"]).provenance["real_modes"] == "order"
+    assert main(["report", str(path), str(files["order"]), "-o", str(tmp_path / "rep"), "--quiet"]) == 0

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from nd_sets import N_MODES, identities, modal_set, truth
+from nd_sets import N_MODES, identities, modal_set, real_truth, truth
 
 from lpv_model_server import align_modes
 from lpv_model_server.alignment import edge_distances
+from lpv_model_server.errors import InvalidValueError
+from lpv_model_server.parameter_grid import ParameterGrid
 
 AXES_2D = {"mach": np.linspace(0.5, 0.9, 7), "altitude": np.linspace(0.0, 9000.0, 5)}
 AXES_3D = {"mach": np.linspace(0.5, 0.9, 4), "altitude": np.linspace(0.0, 9000.0, 3), "mass": [40e3, 50e3, 60e3]}
@@ -99,3 +101,47 @@ def test_precomputed_distances_give_the_same_alignment() -> None:
     np.testing.assert_array_equal(again.permutations, al.permutations)
     with pytest.raises(ValueError, match="distances have shape"):
         align_modes(modal, grid=ms.grid, sigma=al.sigma, distances=dist[:-1])
+
+
+def _real_identities(al_eigenvalues: np.ndarray, ms_grid: ParameterGrid, count: int) -> np.ndarray:
+    """For every point and aligned real mode, the true real mode whose eigenvalue it carries."""
+    real = np.flatnonzero(np.abs(al_eigenvalues[0].imag) == 0)
+    assert real.size == count
+    d = np.abs(al_eigenvalues[:, real, None].real - real_truth(ms_grid, count)[:, None, :])
+    return np.argmin(d, axis=2)
+
+
+def test_weakly_observable_real_modes_are_matched_by_order_on_grids_with_faces() -> None:
+    # Four lag-like real modes whose residues (1e-3, a new direction at every point) eq. (12) cannot
+    # tell apart: matched by distance they are scrambled and faces come out inconsistent; matched by
+    # the order of their eigenvalues (which never meet) every identity holds and no face is flagged.
+    ms = modal_set(AXES_2D, real=4)
+    by_distance = align_modes(ms, real_modes="distance")
+    assert by_distance.real_modes == "distance" and by_distance.inconsistent_faces
+    assert {k for f in by_distance.inconsistent_faces for k in f["modes"]} <= \
+        set(np.flatnonzero(np.asarray(by_distance.models[0].block_sizes) == 1))
+    for rule in ("auto", "order"):
+        al = align_modes(ms, real_modes=rule)  # type: ignore[arg-type]
+        assert al.real_modes == "order" and al.inconsistent_faces == ()
+        ids = _real_identities(al.eigenvalues, ms.grid, 4)
+        assert np.all(ids == ids[0]) and sorted(ids[0]) == [0, 1, 2, 3]
+        # the oscillatory modes are still matched by distance, through their crossings
+        cx = identities(al.eigenvalues[:, np.abs(al.eigenvalues[0].imag) > 0], ms.grid)
+        assert np.all(cx == cx[0]) and sorted(cx[0]) == list(range(N_MODES))
+
+
+def test_a_path_keeps_the_papers_distance_matching_of_real_modes() -> None:
+    # On a 1-D grid (no faces) "auto" is eq. (12) for every mode, Algorithm 1 unchanged.
+    ms = modal_set({"mach": np.linspace(0.5, 0.9, 9)}, real=3)
+    auto, dist = align_modes(ms), align_modes(ms, real_modes="distance")
+    assert auto.real_modes == "distance"
+    np.testing.assert_array_equal(auto.permutations, dist.permutations)
+    order = align_modes(ms, real_modes="order")
+    assert order.real_modes == "order"
+    ids = _real_identities(order.eigenvalues, ms.grid, 3)
+    assert np.all(ids == ids[0])
+
+
+def test_unknown_real_modes_rule_is_refused() -> None:
+    with pytest.raises(InvalidValueError, match="real_modes='rank'"):
+        align_modes(modal_set(AXES_2D), real_modes="rank")  # type: ignore[arg-type]

@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     sel.add_argument("--energy", type=_fraction, help="cumulative modal-cost fraction to retain")
     b.add_argument("--sigma", type=float, default=None, help="shift (rad/s); automatic by default")
     b.add_argument("--strategy", choices=["assignment", "greedy"], default="assignment")
+    b.add_argument("--real-modes", choices=["auto", "distance", "order"], default="auto",
+                   help="match real (1x1) modes by eq. (12) distance or by eigenvalue order; auto: distance on "
+                   "1-D grids, order on grids with faces (default)")
     b.add_argument("--cmca-variant", choices=["sigma", "stable"], default="sigma")
     b.add_argument("-o", "--output", required=True, help="grid file to write (.npz)")
     b.add_argument("--json", help="JSON summary to write")
@@ -146,7 +149,7 @@ def _build(args: argparse.Namespace) -> int:
                         energy=args.energy, sigma=args.sigma, strategy=args.strategy, variant=args.cmca_variant,
                         source_hash=model_set_hash(ms), progress=prog, scheduler=args.scheduler,
                         workers=args.workers, connect_timeout=args.connect_timeout,
-                        allow_inconsistent=args.allow_inconsistent)
+                        allow_inconsistent=args.allow_inconsistent, real_modes=args.real_modes)
     grid = result.grid
     if stations:
         # Carried to the node, whose wing-tip responses give each station's position.
@@ -300,7 +303,9 @@ def _report(args: argparse.Namespace) -> int:
                         n_modes=prov.get("cmca_n_modes"), energy=prov.get("cmca_energy"),
                         sigma=None if prov.get("sigma_auto", True) else prov["sigma"],
                         strategy=prov["strategy"], variant=prov.get("cmca_variant", "sigma"), source_hash=src,
-                        progress=prog, allow_inconsistent=bool(prov.get("inconsistent_faces", 0)))
+                        progress=prog, allow_inconsistent=bool(prov.get("inconsistent_faces", 0)),
+                        # Grid files from before the key matched every mode by distance.
+                        real_modes=prov.get("real_modes", "distance"))
     if list(result.cmca.retained) != list(prov["retained_modes"]) or \
             list(result.reduction.retained) != list(prov["retained_points"]):
         raise InvalidValueError(f"re-running the pipeline recorded in {args.grid} does not reproduce its retained "
