@@ -202,15 +202,18 @@ def _matched_vectors(rbeta: ComplexArray, rgamma: ComplexArray, beta: ComplexArr
     """Rotate (complex pair) or flip (real mode) each block's vectors towards the reference's.
 
     Minimises ``||[B_j E_j]' - [B_j E_j]_ref||_F^2 + ||C_j' - C_j,ref||_F^2`` over the
-    block's rotation ``theta`` (closed form: ``e^{j theta} = z / |z|`` with
-    ``z = 4 beta_ref^H beta + conj(gamma_ref^H gamma)``) or sign, for all blocks at once.
-    The block's scale stays as fixed by the modal-form normalisation.
+    block's rotation ``theta`` (``beta' = e^{j theta} beta``, ``gamma' = e^{-j theta} gamma``) or
+    sign, for all blocks at once.  The rows of ``[B_j E_j]`` are ``2 Re beta`` and ``-2 Im beta``
+    and the columns of ``C_j`` ``Re gamma`` and ``Im gamma``, so the cost is a constant minus
+    ``2 Re(e^{j theta} z)`` with ``z = 4 beta_ref^H beta + conj(gamma_ref^H gamma)``: minimal at
+    ``e^{j theta} = conj(z) / |z|`` (any ``theta`` when ``z = 0``).  The block's scale stays as
+    fixed by the modal-form normalisation.
     """
     bdot = np.einsum("ji,ji->j", rbeta.conj(), beta)
     gdot = np.einsum("ji,ji->j", rgamma.conj(), gamma)
     z = 4.0 * bdot + np.conj(gdot)
     absz = np.abs(z)
-    rot = np.where(absz > 0, z / np.where(absz > 0, absz, 1.0), 1.0)
+    rot = np.where(absz > 0, np.conj(z) / np.where(absz > 0, absz, 1.0), 1.0)
     sign = np.where((bdot + gdot).real < 0, -1.0, 1.0)
     fb = np.where(two, rot, sign)
     fg = np.where(two, rot.conj(), sign)

@@ -145,3 +145,23 @@ def test_a_path_keeps_the_papers_distance_matching_of_real_modes() -> None:
 def test_unknown_real_modes_rule_is_refused() -> None:
     with pytest.raises(InvalidValueError, match="real_modes='rank'"):
         align_modes(modal_set(AXES_2D), real_modes="rank")  # type: ignore[arg-type]
+
+
+def test_every_tree_edge_leaves_no_rotation_to_gain() -> None:
+    # After the basis matching, rotating a child's complex block by any theta (beta -> e^{j theta} beta,
+    # gamma -> e^{-j theta} gamma) can only move its [B E] and C away from its parent's: brute force
+    # over theta, sharing nothing with the closed form.  (A matching that rotated by z/|z| instead of
+    # conj(z)/|z| doubles the angle it should remove.)
+    from lpv_model_server.norms import modal_block_vectors
+
+    ms = modal_set(AXES_2D)
+    al = align_modes(ms)
+    thetas = np.linspace(-np.pi, np.pi, 2001)
+    for child in range(1, ms.grid.size):
+        bc, gc = modal_block_vectors(al.models[child])
+        bp, gp = modal_block_vectors(al.models[int(al.parents[child])])
+        for j in range(al.n_modes):
+            rot = np.exp(1j * thetas)[:, None]
+            cost = 4 * np.sum(np.abs(rot * bc[j] - bp[j]) ** 2, axis=1) + \
+                np.sum(np.abs(np.conj(rot) * gc[j] - gp[j]) ** 2, axis=1)
+            assert abs(thetas[int(np.argmin(cost))]) <= 2 * np.pi / 2000, (child, j)
