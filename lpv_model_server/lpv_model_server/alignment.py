@@ -104,6 +104,11 @@ class AlignmentResult:
         The elementary faces whose matchings do not compose to the identity: ``{"axes": [r, s],
         "cell": multi-index of the lowest corner, "points": the four flat numbers in cycle order,
         "modes": aligned modes that do not come back to themselves}``.  Empty on a 1-D grid.
+    twisted_faces : tuple of dict
+        The elementary faces (same keys) around which a mode's shape turns round: its best basis
+        matches on the four edges compose to a sign flip (real mode) or a turn beyond 90 degrees
+        (complex pair), so that no choice of bases matches all four; that mode's interpolation
+        inside the cell is unreliable.  A warning, not an alignment error.  Empty on a 1-D grid.
     real_modes : str
         The rule the real (1x1) modes were matched by, ``"distance"`` or ``"order"`` (module docstring).
     """
@@ -123,6 +128,7 @@ class AlignmentResult:
     parents: NDArray[np.intp] | None = None
     inconsistent_faces: tuple[dict[str, object], ...] = ()
     real_modes: str = "distance"
+    twisted_faces: tuple[dict[str, object], ...] = ()
 
     @property
     def n_modes(self) -> int:
@@ -373,6 +379,44 @@ def _walk(p: int, edges: NDArray[np.intp], tree: Sequence[int]) -> list[tuple[in
     return order
 
 
+def _twisted_faces(grid: ParameterGrid, edges: NDArray[np.intp], data: Sequence[_ModeData],
+                   perms: NDArray[np.intp]) -> list[dict[str, object]]:
+    """Every elementary face around which some aligned mode's best basis matches compose to a turn.
+
+    On each edge ``(i, j)`` the basis factor of ``j`` that best matches ``i``'s block (see
+    :func:`_matched_vectors`) is ``conj(z) / |z|`` (a sign for a real mode).  Composed around a
+    face, these factors do not depend on the points' own bases; far from 1 (a sign flip of a real
+    mode, a turn beyond 90 degrees of a pair) they say that the mode's shape turns round inside
+    the face (as where two real branches veer): no choice of bases matches it on all four edges,
+    and its interpolation inside that cell is unreliable even where the permutations agree.
+    """
+    m = perms.shape[1]
+    if not m or not len(edges):
+        return []
+    beta = np.stack([d[1][perms[i]] for i, d in enumerate(data)])
+    gamma = np.stack([d[2][perms[i]] for i, d in enumerate(data)])
+    two = data[0][3][perms[0]] == 2
+    i, j = edges[:, 0], edges[:, 1]
+    bdot = np.einsum("emk,emk->em", beta[i].conj(), beta[j])
+    gdot = np.einsum("emk,emk->em", gamma[i].conj(), gamma[j])
+    z = 4.0 * bdot + np.conj(gdot)
+    absz = np.abs(z)
+    step = np.where(two, np.where(absz > 0, np.conj(z) / np.where(absz > 0, absz, 1.0), 1.0),
+                    np.where((bdot + gdot).real < 0, -1.0, 1.0))
+    where = {(int(a), int(b)): e for e, (a, b, _x) in enumerate(edges)}
+    out: list[dict[str, object]] = []
+    for (r, s), corners in grid.faces():
+        turn = np.ones(m, dtype=np.complex128)
+        for a, b in zip(corners, (*corners[1:], corners[0]), strict=True):
+            f = step[where[(a, b)]] if a < b else np.conj(step[where[(b, a)]])
+            turn = turn * f
+        bad = np.flatnonzero(np.abs(np.angle(turn)) > np.pi / 2)
+        if bad.size:
+            out.append({"axes": [grid.names[r], grid.names[s]], "cell": list(grid.multi_index(corners[0])),
+                        "points": [int(c) for c in corners], "modes": [int(k) for k in bad]})
+    return out
+
+
 def _face_checks(grid: ParameterGrid, edges: NDArray[np.intp], dist: FloatArray, perms: NDArray[np.intp],
                  tree: set[int], strategy: Strategy, data: Sequence[_ModeData] | None) -> list[dict[str, object]]:
     """Every elementary face whose edge matchings, composed around it, are not the identity.
@@ -554,7 +598,8 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
     eig = np.stack([mm.eigenvalues for mm in done]) if m else np.zeros((p, 0), dtype=complex)
     param = np.array([mm.parameter for mm in done])
     return AlignmentResult(done, param, perms, eig, costs, margins, margins < ambiguity_ratio,
-                           metric, sig, is_auto, strategy, pg, parents, tuple(faces), rule)
+                           metric, sig, is_auto, strategy, pg, parents, tuple(faces), rule,
+                           tuple(_twisted_faces(pg, edges, data, perms)) if not is_tree else ())
 
 
 def _has_modes(modal: Sequence[ModalModel]) -> bool:

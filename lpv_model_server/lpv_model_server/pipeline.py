@@ -176,7 +176,8 @@ def summary(result: BuildResult, *, grid_id: str | None = None) -> dict[str, Any
     A 1-D build's keys are those of :func:`_summary_1d`; an N-D build has them too, where they apply
     (flat point numbers; ``parameter`` and ``retained_parameter`` replaced by ``axes``, ``retained``
     and ``retained_points_values``), plus ``aligned_eigenvalues`` of shape ``(p1, ..., pk, m, 2)``,
-    ``alignment_parents``, ``inconsistent_faces`` and ``max_interpolation_error`` ``{value, point}``.
+    ``alignment_parents``, ``real_modes``, ``inconsistent_faces``, ``twisted_faces`` and
+    ``max_interpolation_error`` ``{value, point}``.
     """
     al, red = result.alignment, result.reduction
     eig = al.eigenvalues
@@ -194,6 +195,7 @@ def summary(result: BuildResult, *, grid_id: str | None = None) -> dict[str, Any
         "alignment_parents": [int(v) for v in (al.parents if al.parents is not None else [])],
         "real_modes": al.real_modes,
         "inconsistent_faces": [dict(f) for f in al.inconsistent_faces],
+        "twisted_faces": [dict(f) for f in al.twisted_faces],
         "max_interpolation_error": {"value": float(red.max_error),
                                     "point": None if red.max_error_point < 0 else {
                                         "index": int(red.max_error_point),

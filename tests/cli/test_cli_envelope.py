@@ -65,6 +65,10 @@ def test_build_inspect_sweep_report(envelope: Path, tmp_path: Path, capsys: pyte
     s = json.loads(js.read_text())
     ref = build_grid(ms, delta=5.0, energy=0.9)
     assert s["inconsistent_faces"] == [] and s["real_modes"] == "order"
+    # Where the divergence root veers through the lag roots (Mach 0.80-0.85), the shape of a real branch
+    # turns round inside two cells: reported as twisted faces (a warning), the same as the library's.
+    assert s["twisted_faces"] == [dict(f) for f in ref.alignment.twisted_faces]
+    assert s["twisted_faces"] and all(sizes[k] == 1 for f in s["twisted_faces"] for k in f["modes"])
     assert load_grid(out).provenance["real_modes"] == "order"
     assert s["axes"] == ms.grid.as_dict()
     assert s["retained"] == {n: list(r) for n, r in zip(ms.grid.names, ref.reduction.retained_axes, strict=True)}

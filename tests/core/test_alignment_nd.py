@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from nd_sets import N_MODES, identities, modal_set, real_truth, truth
 
-from lpv_model_server import align_modes
+from lpv_model_server import ModelSet, StateSpaceModel, align_modes
 from lpv_model_server.alignment import edge_distances
 from lpv_model_server.errors import InvalidValueError
 from lpv_model_server.parameter_grid import ParameterGrid
@@ -165,3 +165,34 @@ def test_every_tree_edge_leaves_no_rotation_to_gain() -> None:
             cost = 4 * np.sum(np.abs(rot * bc[j] - bp[j]) ** 2, axis=1) + \
                 np.sum(np.abs(np.conj(rot) * gc[j] - gp[j]) ** 2, axis=1)
             assert abs(thetas[int(np.argmin(cost))]) <= 2 * np.pi / 2000, (child, j)
+
+
+def _twisting_set(centre: tuple[float, float]) -> ModelSet:
+    """A 5 x 5 set of one complex pair and one real mode whose input and output shapes turn by half a
+    revolution on a loop round ``centre`` (angle phi / 2, phi the polar angle about the centre): a sign
+    flip round the cell that contains it, none round any other.  Random dense basis at every point."""
+    rng = np.random.default_rng(3)
+    grid = ParameterGrid({"x": np.arange(5.0), "y": np.arange(5.0)})
+    models = []
+    for px, py in grid.points:
+        half = 0.5 * np.arctan2(py - centre[1], px - centre[0])
+        shape = np.array([np.cos(half), np.sin(half)])
+        a = np.array([[-0.5, 8.0, 0.0], [-8.0, -0.5, 0.0], [0.0, 0.0, -3.0 - 0.1 * px]])
+        b = np.array([[1.0, 0.3], [0.2, -0.7], shape])
+        c = np.array([[0.8, 0.1, shape[0]], [-0.4, 0.9, shape[1]]])
+        t = np.eye(3) + 0.3 * rng.normal(size=(3, 3))
+        ti = np.linalg.inv(t)
+        models.append(StateSpaceModel(t @ a @ ti, t @ b, c @ ti))
+    return ModelSet.on_grid(grid, models)
+
+
+def test_a_mode_whose_shape_turns_round_inside_a_cell_twists_that_face_only() -> None:
+    # Closed form: the shape (cos phi/2, sin phi/2) changes sign once round the centre (1.5, 2.5), inside
+    # the cell with lower corner (1, 2); every other loop encloses no centre.  The permutations agree
+    # everywhere (two modes of different kinds), so no face is inconsistent.
+    al = align_modes(_twisting_set((1.5, 2.5)))
+    real = int(np.flatnonzero(np.asarray(al.models[0].block_sizes) == 1)[0])
+    assert al.inconsistent_faces == ()
+    assert [(f["cell"], f["modes"]) for f in al.twisted_faces] == [([1, 2], [real])]
+    # without a turning shape (the centre far outside the grid) no face is twisted
+    assert align_modes(_twisting_set((40.0, 40.0))).twisted_faces == ()

@@ -12,7 +12,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -161,6 +161,13 @@ def _build(args: argparse.Namespace) -> int:
     if result.alignment.inconsistent_faces:
         prog.note(f"WARNING: {len(result.alignment.inconsistent_faces)} inconsistent face(s) of the grid (built "
                   "with --allow-inconsistent; listed in the JSON summary)")
+    for face in result.alignment.twisted_faces:
+        points = cast(list[int], face["points"])
+        corner = ", ".join(f"{n} {v:g}" for n, v in zip(ms.grid.names, ms.grid.point(points[0]), strict=True))
+        modes = cast(list[int], face["modes"])
+        which = f"mode {modes[0]}" if len(modes) == 1 else "modes " + ", ".join(str(k) for k in modes)
+        prog.note(f"WARNING: the shape of {which} turns round inside the cell at ({corner}): "
+                  "its interpolation there is unreliable (twisted_faces in the JSON summary)")
     shape = "" if ms.grid.ndim == 1 else f" ({' x '.join(str(len(r)) for r in red.retained_axes)})"
     prog.note(f"wrote {args.output} (grid id {gid[:12]}): {len(red.retained)}{shape} of {len(ms)} points, "
               f"{len(result.cmca.retained)} of {result.alignment.n_modes} modes, "

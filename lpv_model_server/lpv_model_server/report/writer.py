@@ -207,6 +207,8 @@ def _key_numbers(result: BuildResult) -> list[tuple[str, str]]:
             ("retained (indices per axis)", "; ".join(f"{n}: {v}" for n, v in s["retained"].items())),
             ("largest dropped-point error", "—" if err["point"] is None else f"{err['value']:.4g} at {err['point']}"),
             ("inconsistent faces", str(len(s["inconsistent_faces"]))),
+            ("twisted faces (mode shape turns round in the cell)",
+             "; ".join(f"cell {f['cell']} modes {f['modes']}" for f in s["twisted_faces"]) or "none"),
             ("retained modes (aligned index)", ", ".join(str(j) for j in cm.retained)),
             ("unstable modes", ", ".join(str(j) for j in unstable) if unstable else "none"),
             ("states full → reduced", f"{s['n_states_full']} → {s['n_states_reduced']}"),
