@@ -287,7 +287,7 @@ def _inspect(args: argparse.Namespace) -> int:
           f"outputs {first.n_outputs}")
     print("  modes: " + ", ".join(f"{m.name} ({m.size})" for m in grid.modes))
     prov = grid.provenance
-    for key in ("norm", "delta", "criterion", "sigma", "strategy", "source_hash", "tool_version"):
+    for key in ("norm", "delta", "criterion", "sigma", "strategy", "real_modes", "source_hash", "tool_version"):
         if key in prov:
             print(f"  {key}: {prov[key]}")
     return EXIT_OK
