@@ -53,8 +53,8 @@ def write_grid(path: Path) -> Path:
 
 
 def write_grid_2d(path: Path) -> Path:
-    """A Mach x altitude grid (synthetic modal set of tests/nd_sets.py): Mach 0.5 ... 0.85 at 8 retained
-    points, altitude 0, 5000, 10000 m."""
+    """A Mach x altitude grid (synthetic modal set of tests/nd_sets.py on Mach 0.5 ... 0.85 at 8 points x
+    altitude 0 ... 10000 m at 5), reduced at delta 0.01 (6 x 4 retained points)."""
     from nd_sets import modal_set
 
     ms = modal_set({"mach": np.linspace(0.5, 0.85, 8), "altitude": [0.0, 2500.0, 5000.0, 7500.0, 10000.0]})

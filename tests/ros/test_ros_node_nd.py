@@ -42,7 +42,8 @@ def client(grid_file: Path, domain_id: int, ros_context: Any) -> Any:
 
 def test_per_axis_topics_serve_the_multilinear_model(client: Any, grid_file: Path) -> None:
     grid = load_grid(grid_file)
-    assert grid.parameter_names == ("mach", "altitude") and len(grid.grid.values[1]) == 3
+    # (the reduction keeps a tensor sub-grid with inner points on both axes: interpolation inside cells)
+    assert grid.parameter_names == ("mach", "altitude") and min(len(v) for v in grid.grid.values) >= 3
     alt = client.node.create_publisher(Float64, "altitude", QoSProfile(depth=10))
     client.wait_for(lambda: alt.get_subscription_count() > 0, "the node's altitude subscription")
     # Mach alone: no altitude yet, so nothing to serve (an invalid point: no model).
