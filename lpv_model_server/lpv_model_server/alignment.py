@@ -21,6 +21,7 @@ Two matching strategies:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -33,11 +34,12 @@ from ._blas import single_blas_thread
 from .distributed import IN_PROCESS, Executor
 from .errors import AlignmentError, InvalidValueError
 from .modal import ModalModel, modal_form_set
+from .mode_names import ModeNaming, name_aligned_modes
 from .model import ModelSet, StateSpaceModel
 from .norms import Inputs, Metric, block_offsets, input_columns, modal_block_vectors, mode_distance_matrix
 from .parameter_grid import ParameterGrid
 
-__all__ = ["AlignmentResult", "align_modes", "auto_sigma", "edge_distances", "permute_modes"]
+__all__ = ["AlignmentResult", "align_modes", "auto_sigma", "edge_distances", "permute_modes", "with_mode_names"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -82,6 +84,8 @@ class AlignmentResult:
         The elementary faces whose matchings do not compose to the identity: ``{"axes": [r, s],
         "cell": multi-index of the lowest corner, "points": the four flat numbers in cycle order,
         "modes": aligned modes that do not come back to themselves}``.  Empty on a 1-D grid.
+    naming : ModeNaming or None
+        The names of the aligned modes (:func:`with_mode_names`); ``None`` until named.
     """
 
     models: tuple[ModalModel, ...]
@@ -98,6 +102,7 @@ class AlignmentResult:
     grid: ParameterGrid | None = None
     parents: NDArray[np.intp] | None = None
     inconsistent_faces: tuple[dict[str, object], ...] = ()
+    naming: ModeNaming | None = None
 
     @property
     def n_modes(self) -> int:
@@ -500,3 +505,17 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
 def _has_modes(modal: Sequence[ModalModel]) -> bool:
     """Whether any model of the sequence has an aeroelastic mode."""
     return any(mm.n_modes for mm in modal)
+
+
+def with_mode_names(result: AlignmentResult, point_names: Sequence[Sequence[str]] = ()) -> AlignmentResult:
+    """The alignment with its modes named (:attr:`AlignmentResult.naming`).
+
+    Aligned mode ``j`` gets the name of the mode it is at the first grid point, and where
+    ``point_names`` has every point's names (each in that point's own modal-form order) the
+    mode's character is checked along the grid; without names, ``"mode k (w rad/s)"``
+    (:func:`~lpv_model_server.mode_names.name_aligned_modes`).
+    """
+    pg = result.grid if result.grid is not None else ParameterGrid(
+        {"point": np.arange(len(result.models), dtype=float)})
+    naming = name_aligned_modes(result.permutations, result.models[0], pg, point_names)
+    return dataclasses.replace(result, naming=naming)

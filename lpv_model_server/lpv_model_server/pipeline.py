@@ -6,7 +6,7 @@ tests get exactly the same result as the command line.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from ._blas import single_blas_thread
 from ._version import __version__
-from .alignment import AlignmentResult, Strategy, align_modes
+from .alignment import AlignmentResult, Strategy, align_modes, with_mode_names
 from .distributed import CONNECT_TIMEOUT_S, open_executor
 from .errors import AlignmentError, InvalidValueError
 from .gridding import Criterion, GridReduction, agssd
@@ -53,6 +53,13 @@ class BuildResult:
     cmca: CmcaResult
     grid: LpvGrid
 
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        """The name of every aligned mode (:attr:`.AlignmentResult.naming`), by aligned index."""
+        naming = self.alignment.naming
+        assert naming is not None, "build_grid names the aligned modes"
+        return naming.names
+
 
 def _noop(_stage: str, _done: int, _total: int) -> None:
     return None
@@ -64,7 +71,7 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
                strategy: Strategy = "assignment", variant: Variant = "sigma",
                source_hash: str | None = None, progress: Progress = _noop,
                allow_inconsistent: bool = False, scheduler: str | None = None, workers: int | None = None,
-               connect_timeout: float = CONNECT_TIMEOUT_S) -> BuildResult:
+               connect_timeout: float = CONNECT_TIMEOUT_S, mode_names: Sequence[Sequence[str]] = ()) -> BuildResult:
     """Run the whole offline pipeline on a model set.
 
     Parameters
@@ -99,6 +106,11 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         raises) and :mod:`.distributed`; the result is the same either way.
     connect_timeout : float, keyword-only
         With ``scheduler``: seconds to wait for it to answer and for a first worker.
+    mode_names : sequence of sequence of str, keyword-only
+        Names of the aeroelastic modes in each point's own modal-form order: one row per grid
+        point (flat order; their character is then checked along the grid), one row for the first
+        point, or none (``"mode k (w rad/s)"``); see :func:`.with_mode_names`.  The grid keeps
+        the names of its modes when they were given.
 
     Returns
     -------
@@ -113,7 +125,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         raise InvalidValueError("give exactly one of n_modes and energy")
     with open_executor(scheduler=scheduler, workers=workers, progress=progress, timeout=connect_timeout) as ex:
         modal = modal_form_set(models, executor=ex)
-        aligned = align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid, executor=ex)
+        aligned = with_mode_names(align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid,
+                                              executor=ex), mode_names)
         if aligned.inconsistent_faces and not allow_inconsistent:
             raise AlignmentError(f"{len(aligned.inconsistent_faces)} elementary face(s) of the grid are inconsistent "
                                  "(the mode matchings around them do not compose to the identity): "
@@ -149,7 +162,10 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         "n_modes_full": aligned.n_modes,
     }
     sub = models.grid.subgrid(red.retained_axes)[0] if nd else None
-    grid = costs.grid(red.retained, parameter_name=models.grid.names[0], provenance=provenance, axes=sub)
+    naming = aligned.naming
+    assert naming is not None
+    grid = costs.grid(red.retained, parameter_name=models.grid.names[0], provenance=provenance, axes=sub,
+                      mode_names=naming.names if naming.given else ())
     return BuildResult(models, aligned, red, costs, grid)
 
 
@@ -226,4 +242,20 @@ def _summary_1d(result: BuildResult, grid_id: str | None) -> dict[str, Any]:
         "retained_modes": list(cm.retained),
         "n_states_full": int(result.models[0].n_states),
         "n_states_reduced": int(result.grid.models[0].n_states),
+        **_names_summary(result),
+    }
+
+
+def _names_summary(result: BuildResult) -> dict[str, Any]:
+    """``mode_names`` (every aligned mode), ``retained_mode_names``, ``mode_names_source`` and
+    ``mode_name_warnings`` (the modes whose character changes along the grid)."""
+    naming = result.alignment.naming
+    assert naming is not None
+    source = ("the set, checked at every grid point" if naming.checked else "the set, first grid point only"
+              if naming.given else "fallback: mode k (natural frequency at the first grid point), k 1-based")
+    return {
+        "mode_names": list(naming.names),
+        "retained_mode_names": [naming.names[j] for j in result.cmca.retained],
+        "mode_names_source": source,
+        "mode_name_warnings": [dict(c) for c in naming.changes],
     }

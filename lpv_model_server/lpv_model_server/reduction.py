@@ -140,11 +140,13 @@ class CmcaResult:
 
     def grid(self, points: Sequence[int], *, parameter_name: str = "mach",
              rigid_states: Sequence[int] | None = None, provenance: dict[str, object] | None = None,
-             axes: ParameterGrid | None = None) -> LpvGrid:
+             axes: ParameterGrid | None = None, mode_names: Sequence[str] = ()) -> LpvGrid:
         """The :class:`LpvGrid` of the reduced models at the given (retained) grid points.
 
         ``axes``: the retained sub-grid when the grid has several axes (``points`` are then its
         points' flat numbers in the full grid, in the sub-grid's order); a 1-D grid otherwise.
+        ``mode_names``: the names of all ``m`` aligned modes (by aligned index), if the set has
+        them; the grid keeps those of the retained modes (:attr:`LpvGrid.mode_names`).
         """
         models = [self.reduced[i] for i in points]
         first = models[0]
@@ -159,7 +161,8 @@ class CmcaResult:
         else:
             ms = ModelSet(np.array([mm.parameter for mm in models]), tuple(mm.model for mm in models), rigid,
                           parameter_name)
-        return LpvGrid(ms, tuple(descr), provenance or {})
+        kept = tuple(mode_names[j] for j in self.retained) if mode_names else ()
+        return LpvGrid(ms, tuple(descr), provenance or {}, kept)
 
 
 def reduce_modal(mm: ModalModel, keep: Sequence[int]) -> ModalModel:

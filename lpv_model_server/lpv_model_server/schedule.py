@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 from typing import Any, Literal, NamedTuple
 
@@ -26,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import DimensionError, InvalidValueError
+from .mode_names import block_frequency, check_mode_names, fallback_name
 from .model import ModelSet, StateSpaceModel
 from .parameter_grid import ParameterGrid, corner_weights
 
@@ -125,11 +127,16 @@ class LpvGrid:
     provenance : mapping, optional
         JSON-compatible description of how the grid was made (source hash,
         norm, delta, sigma, strategies, tool version, ...).
+    mode_names : sequence of str, optional
+        Physical names of the aeroelastic modes (the non-rigid entries of ``modes``, in that
+        order) from the source set: ``"torsion 1"``, ...; empty when it had none.  See
+        :attr:`mode_labels`.
     """
 
     models: ModelSet
     modes: tuple[ModeDescriptor, ...]
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    mode_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         modes = tuple(self.modes)
@@ -137,6 +144,11 @@ class LpvGrid:
         if total != self.models[0].n_states:
             raise DimensionError(
                 f"mode blocks add up to {total} states but the models have {self.models[0].n_states}")
+        n_aero = sum(1 for m in modes if not m.rigid)
+        names = check_mode_names(self.mode_names, what="the grid's mode names")
+        if names and len(names) != n_aero:
+            raise DimensionError(f"{len(names)} mode names for {n_aero} aeroelastic modes")
+        object.__setattr__(self, "mode_names", names)
         object.__setattr__(self, "modes", modes)
         object.__setattr__(self, "provenance", dict(self.provenance))
         stacks = {k: getattr(self.models, k) for k in ("a", "b", "e", "c", "d")}
@@ -177,6 +189,28 @@ class LpvGrid:
     def grid(self) -> ParameterGrid:
         """The retained values of every axis."""
         return self.models.grid
+
+    @cached_property
+    def mode_labels(self) -> tuple[str, ...]:
+        """The name of every entry of :attr:`modes`, in state order (what the node publishes).
+
+        The rigid block keeps its descriptor's name; an aeroelastic mode has its
+        :attr:`mode_names` entry or, for a grid without names,
+        :func:`~lpv_model_server.mode_names.fallback_name` ``"mode k (w rad/s)"``: ``k`` its 1-based
+        aligned index, ``w`` its natural frequency at the grid's first point (the first point of
+        the source set: grid reduction keeps both ends of every axis).
+        """
+        given = iter(self.mode_names)
+        a0 = self.models[0].a
+        out, o = [], 0
+        for m in self.modes:
+            if m.rigid:
+                out.append(m.name)
+            else:
+                out.append(next(given) if self.mode_names else
+                           fallback_name(m.aligned_index, block_frequency(a0[o:o + m.size, o:o + m.size])))
+            o += m.size
+        return tuple(out)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -282,7 +316,8 @@ class LpvGrid:
     @classmethod
     def from_arrays(cls, parameter: ArrayLike, a: ArrayLike, b: ArrayLike, c: ArrayLike,
                     d: ArrayLike | None, e: ArrayLike | None, *, modes: Sequence[ModeDescriptor],
-                    provenance: Mapping[str, Any] | None = None, **names: Any) -> LpvGrid:
+                    provenance: Mapping[str, Any] | None = None, mode_names: Sequence[str] = (),
+                    **names: Any) -> LpvGrid:
         """Build from stacked arrays (see :meth:`ModelSet.from_arrays`)."""
         ms = ModelSet.from_arrays(parameter, a, b, c, d, e, **names)
-        return cls(ms, tuple(modes), provenance or {})
+        return cls(ms, tuple(modes), provenance or {}, tuple(mode_names))

@@ -130,15 +130,18 @@ def _least_stable_eigenvalue(blk: NDArray[np.float64]) -> complex:
 
 
 def mode_summary(grid: LpvGrid, scheduled: ScheduledModel) -> list[ModeSummary]:
-    """Frequency and damping of each block of the interpolated model (rigid block: its least-damped pole)."""
+    """Frequency and damping of each block of the interpolated model (rigid block: its least-damped pole).
+
+    Each named by :attr:`.LpvGrid.mode_labels` (the source's names, or ``"mode k (w rad/s)"``).
+    """
     a = scheduled.model.a
     out = []
     o = 0
-    for mode in grid.modes:
+    for mode, name in zip(grid.modes, grid.mode_labels, strict=True):
         z = _least_stable_eigenvalue(a[o:o + mode.size, o:o + mode.size])
         wn = abs(z)
         zeta = -z.real / wn if wn > 0 else 1.0
-        out.append(ModeSummary(mode.name, max(mode.aligned_index, 0), float(wn), float(zeta), bool(z.real > 0)))
+        out.append(ModeSummary(name, max(mode.aligned_index, 0), float(wn), float(zeta), bool(z.real > 0)))
         o += mode.size
     return out
 

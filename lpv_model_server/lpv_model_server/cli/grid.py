@@ -112,7 +112,14 @@ def build_parser() -> argparse.ArgumentParser:
 def _generate(args: argparse.Namespace) -> int:
     from ..distributed import open_executor
     from ..io import save_model_set
-    from ..physics import assemble, generate_model_set, load_wing, mode_names, station_positions
+    from ..physics import (
+        assemble,
+        generate_model_set,
+        load_wing,
+        pk_flutter_by_altitude,
+        point_mode_names,
+        station_positions,
+    )
 
     prog = Progress(quiet=args.quiet)
     cfg = load_wing(args.preset)
@@ -120,8 +127,12 @@ def _generate(args: argparse.Namespace) -> int:
     with open_executor(scheduler=args.scheduler, workers=args.workers, progress=prog,
                        timeout=args.connect_timeout) as ex:
         ms = generate_model_set(asm, executor=ex)
+        # The p-k flutter point of every altitude of an envelope, for the report's second boundary.
+        pk = pk_flutter_by_altitude(cfg, executor=ex) if len(cfg.altitudes) > 1 else None
+    # The names depend on the beam's mode shapes only, the same at every altitude.
+    names = point_mode_names(asm, ms.models)
     save_model_set(ms, args.output, mat_version=args.mat_version, stations=station_positions(cfg),
-                   mode_names=mode_names(asm, ms[0]))
+                   mode_names=names[0], point_mode_names=names, pk_flutter=pk)
     prog.note(f"wrote {args.output}: {len(ms)} models, {ms[0].n_states} states, {_axes_text(ms.grid)}")
     return EXIT_OK
 
@@ -135,14 +146,14 @@ def _axes_text(grid: Any) -> str:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from ..io import load_model_set, load_stations, model_set_hash, save_grid
+    from ..io import load_model_set, load_point_mode_names, load_stations, model_set_hash, save_grid
     from ..pipeline import build_grid, summary
-    from ..schedule import LpvGrid
 
     prog = Progress(quiet=args.quiet)
     ms = load_model_set(args.models)
     stations = load_stations(args.models)
-    result = build_grid(ms, norm=args.norm, delta=args.delta, criterion=args.criterion, n_modes=args.modes,
+    result = build_grid(ms, mode_names=load_point_mode_names(args.models), norm=args.norm, delta=args.delta,
+                        criterion=args.criterion, n_modes=args.modes,
                         energy=args.energy, sigma=args.sigma, strategy=args.strategy, variant=args.cmca_variant,
                         source_hash=model_set_hash(ms), progress=prog, scheduler=args.scheduler,
                         workers=args.workers, connect_timeout=args.connect_timeout,
@@ -150,11 +161,15 @@ def _build(args: argparse.Namespace) -> int:
     grid = result.grid
     if stations:
         # Carried to the node, whose wing-tip responses give each station's position.
-        grid = LpvGrid(grid.models, grid.modes, {**grid.provenance, "station_positions": stations})
+        grid = dataclasses.replace(grid, provenance={**grid.provenance, "station_positions": stations})
     gid = save_grid(grid, args.output)
     if args.json:
         write_json(args.json, summary(result, grid_id=gid))
     red = result.reduction
+    changes = result.alignment.naming.changes if result.alignment.naming is not None else ()
+    if changes:
+        prog.note(f"WARNING: {len(changes)} aligned mode(s) change character along the grid (named after the first "
+                  "point; mode_name_warnings in the JSON summary)")
     if result.alignment.inconsistent_faces:
         prog.note(f"WARNING: {len(result.alignment.inconsistent_faces)} inconsistent face(s) of the grid (built "
                   "with --allow-inconsistent; listed in the JSON summary)")
@@ -263,7 +278,7 @@ def _inspect(args: argparse.Namespace) -> int:
         "inputs": list(first.input_names),
         "disturbances": list(first.disturbance_names),
         "outputs": list(first.output_names),
-        "modes": [dataclasses.asdict(m) for m in grid.modes],
+        "modes": [{**dataclasses.asdict(m), "label": lab} for m, lab in zip(grid.modes, grid.mode_labels, strict=True)],
         "provenance": grid.provenance,
         "poles": [[[float(z.real), float(z.imag)] for z in m.poles if z.imag >= 0] for m in grid.models.models],
     }
@@ -275,7 +290,7 @@ def _inspect(args: argparse.Namespace) -> int:
         print(f"  {name}: {', '.join(f'{v:g}' for v in vals)}")
     print(f"  states {first.n_states}, inputs {list(first.input_names)}, disturbances {list(first.disturbance_names)}, "
           f"outputs {first.n_outputs}")
-    print("  modes: " + ", ".join(f"{m.name} ({m.size})" for m in grid.modes))
+    print("  modes: " + ", ".join(f"{lab} ({m.size})" for m, lab in zip(grid.modes, grid.mode_labels, strict=True)))
     prov = grid.provenance
     for key in ("norm", "delta", "criterion", "sigma", "strategy", "source_hash", "tool_version"):
         if key in prov:
@@ -284,7 +299,7 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from ..io import load_grid, load_model_set, model_set_hash
+    from ..io import load_grid, load_model_set, load_pk_flutter, load_point_mode_names, model_set_hash
     from ..pipeline import build_grid
     from ..report import write_report
 
@@ -300,14 +315,15 @@ def _report(args: argparse.Namespace) -> int:
                         n_modes=prov.get("cmca_n_modes"), energy=prov.get("cmca_energy"),
                         sigma=None if prov.get("sigma_auto", True) else prov["sigma"],
                         strategy=prov["strategy"], variant=prov.get("cmca_variant", "sigma"), source_hash=src,
-                        progress=prog, allow_inconsistent=bool(prov.get("inconsistent_faces", 0)))
+                        progress=prog, allow_inconsistent=bool(prov.get("inconsistent_faces", 0)),
+                        mode_names=load_point_mode_names(args.models))
     if list(result.cmca.retained) != list(prov["retained_modes"]) or \
             list(result.reduction.retained) != list(prov["retained_points"]):
         raise InvalidValueError(f"re-running the pipeline recorded in {args.grid} does not reproduce its retained "
                                 "points and modes")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    files = write_report(result, out, progress=prog)
+    files = write_report(result, out, progress=prog, pk_flutter=load_pk_flutter(args.models))
     prog.note(f"wrote {len(files)} files to {out} (open {out / 'index.html'})")
     return EXIT_OK
 

@@ -14,7 +14,15 @@ rename).  Every defect of a file raises
 
 from .grid_file import SCHEMA_VERSION, grid_id, load_grid, save_grid
 from .hashing import model_set_hash
-from .modelset_files import StackAxis, load_mode_names, load_model_set, load_stations, save_model_set
+from .modelset_files import (
+    StackAxis,
+    load_mode_names,
+    load_model_set,
+    load_pk_flutter,
+    load_point_mode_names,
+    load_stations,
+    save_model_set,
+)
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -23,6 +31,8 @@ __all__ = [
     "load_grid",
     "load_mode_names",
     "load_model_set",
+    "load_pk_flutter",
+    "load_point_mode_names",
     "load_stations",
     "model_set_hash",
     "save_grid",

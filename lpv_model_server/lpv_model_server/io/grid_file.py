@@ -10,8 +10,9 @@ key                dtype, shape   content
 ``metadata``       unicode, ()    canonical JSON: ``parameter_name``, ``rigid_states``,
                                   ``state_names``, ``input_names``, ``disturbance_names``,
                                   ``output_names``, ``modes`` (list of ``{"name",
-                                  "aligned_index", "size", "rigid"}`` in state order) and
-                                  ``provenance`` (the caller's dict, verbatim)
+                                  "aligned_index", "size", "rigid"}`` in state order),
+                                  ``provenance`` (the caller's dict, verbatim) and, only
+                                  when the grid has them, ``mode_names`` (see below)
 ``parameter``      float64, (q,)  retained parameter values, strictly increasing
 ``A``              float64,       (q, n, n)
 ``B``              float64,       (q, n, nu)
@@ -28,6 +29,16 @@ values of axis ``a`` are ``axis_<a>`` (float64, ``(q_a,)``, strictly increasing)
 matrices carry the grid dimensions first, ``A (q1, ..., qk, n, n)`` and so on, in the C order
 of :mod:`lpv_model_server.parameter_grid`.  A 1-D grid is always written as version 1, so its
 file (and its :func:`grid_id`) is the same as before N-D grids existed.
+
+Mode names (optional, both versions)
+------------------------------------
+``mode_names`` in the metadata: the physical names of the aeroelastic modes (the non-rigid
+entries of ``modes``, in that order), e.g. ``"torsion 1"``, when the source set named its modes
+(:attr:`~lpv_model_server.schedule.LpvGrid.mode_names`).  It is written only then: a grid
+without names has exactly the file (and :func:`grid_id`) it had before names existed, and its
+modes are labelled ``"mode k (w rad/s)"`` on loading
+(:attr:`~lpv_model_server.schedule.LpvGrid.mode_labels`, computed from the file's first model).
+Readers that predate the entry ignore it (the metadata's other fields are unchanged).
 
 The checksum is :func:`~lpv_model_server.io.hashing.canonical_digest` with
 domain ``"lpv_model_server.grid"`` over all members except ``checksum``: name,
@@ -89,6 +100,7 @@ def _metadata(grid: LpvGrid) -> dict[str, Any]:
         "modes": [{"name": str(m.name), "aligned_index": int(m.aligned_index), "size": int(m.size),
                    "rigid": bool(m.rigid)} for m in grid.modes],
         "provenance": grid.provenance,
+        **({"mode_names": list(grid.mode_names)} if grid.mode_names else {}),
     }
 
 
@@ -224,6 +236,16 @@ def _parse_metadata(path: str, text: str, fields: Mapping[str, type] = _META_FIE
     return meta
 
 
+def _mode_names(path: str, meta: Mapping[str, Any]) -> tuple[str, ...]:
+    """The optional metadata entry ``mode_names`` (empty when absent)."""
+    names = meta.get("mode_names", [])
+    if not isinstance(names, list) or (not names and "mode_names" in meta) \
+            or not all(isinstance(n, str) for n in names):
+        raise ModelFileError(path, f"metadata field 'mode_names' should be a non-empty JSON array of strings, "
+                                   f"found {names!r}")
+    return tuple(names)
+
+
 def _modes(path: str, entries: list[Any]) -> tuple[ModeDescriptor, ...]:
     modes = []
     for k, entry in enumerate(entries):
@@ -331,7 +353,8 @@ def load_grid(path: str | os.PathLike[str]) -> LpvGrid:
     try:
         return LpvGrid.from_arrays(
             par, mats["A"], mats["B"], mats["C"], mats["D"], mats["E"], modes=modes,
-            provenance=meta["provenance"], rigid_states=meta["rigid_states"], parameter_name=pname,
+            provenance=meta["provenance"], mode_names=_mode_names(name, meta), rigid_states=meta["rigid_states"],
+            parameter_name=pname,
             state_names=meta["state_names"], input_names=meta["input_names"],
             disturbance_names=meta["disturbance_names"], output_names=meta["output_names"])
     except LpvError as exc:
@@ -393,6 +416,6 @@ def _load_nd(path: str, arrays: Mapping[str, NDArray[Any]]) -> LpvGrid:
             grid, *(mats[key].reshape(*shape, *mats[key].shape[1:]) for key in ("A", "B", "C", "D", "E")),
             rigid_states=meta["rigid_states"], state_names=meta["state_names"], input_names=meta["input_names"],
             disturbance_names=meta["disturbance_names"], output_names=meta["output_names"])
-        return LpvGrid(ms, modes, meta["provenance"])
+        return LpvGrid(ms, modes, meta["provenance"], _mode_names(path, meta))
     except LpvError as exc:
         raise ModelFileError(path, f"inconsistent grid: {exc}") from None

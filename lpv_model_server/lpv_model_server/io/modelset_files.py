@@ -23,6 +23,12 @@ name                    content                                                 
                         station name (both or neither); see :func:`load_stations`
 ``mode_names``          names of the aeroelastic modes of the first model, in      no
                         modal-form order; see :func:`load_mode_names`
+``point_mode_names``    the same for every model: ``p * m`` names, point by point  no
+                        (flat C order), each point's in its own modal-form order;
+                        see :func:`load_point_mode_names`
+``pk_flutter_altitude`` altitudes (m) and the p-k solver's flutter Mach number at  no
+``pk_flutter_mach``     each (NaN: none in the solver's range), both or neither;
+                        see :func:`load_pk_flutter`
 ======================  =========================================================  =========
 
 Several scheduling parameters (N-D envelopes)
@@ -80,14 +86,16 @@ from .atomic import atomic_output
 from .matlab_files import MatOutput, MatValue, Unreadable, read_mat, write_mat_v5, write_mat_v73
 from .npz_container import check_readable, read_npz, write_npz
 
-__all__ = ["StackAxis", "load_mode_names", "load_model_set", "load_stations", "save_model_set"]
+__all__ = ["StackAxis", "load_mode_names", "load_model_set", "load_pk_flutter", "load_point_mode_names",
+           "load_stations", "save_model_set"]
 
 StackAxis = Literal["auto", "first", "last"]
 _AXES = ("first", "last")
 _STACKS = ("A", "B", "C", "D", "E")
 _NAME_KEYS = ("state_names", "input_names", "disturbance_names", "output_names")
 VARIABLES = (*_STACKS, "mach", "rigid_states", *_NAME_KEYS, "stack_axis", "parameter_name", "index_base",
-             "station_names", "station_positions", "mode_names", "parameter_names")
+             "station_names", "station_positions", "mode_names", "point_mode_names", "pk_flutter_altitude",
+             "pk_flutter_mach", "parameter_names")
 #: Names an axis of an N-D set cannot have (they are the file's other variables).
 _RESERVED = frozenset(VARIABLES) - {"mach"}
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -537,29 +545,110 @@ def load_mode_names(path: str | os.PathLike[str]) -> tuple[str, ...]:
         than 64 characters, or the number of names is not the number of aeroelastic modes of the
         first model (or that model has no modal form).
     """
-    from ..errors import ModalFormError
-    from ..modal import modal_form
-
     name = os.fspath(path)
     names = _text(name, _raw_variables(name), "mode_names")
     if names is None:
         return ()
-    if len(set(names)) != len(names) or not all(names) or max(len(n) for n in names) > 64:
-        raise ModelFileError(name, f"mode names must be distinct, non-empty and at most 64 characters, got {names}")
-    models = load_model_set(name)
-    try:
-        n_modes = modal_form(models[0], rigid_states=models.rigid_states).n_modes
-    except ModalFormError as exc:
-        raise ModelFileError(name, f"variable 'mode_names' cannot be checked: the first model has no modal form "
-                                   f"({exc})") from None
+    _check_names(name, "mode_names", names)
+    n_modes = _mode_count(name, "mode_names")[1]
     if len(names) != n_modes:
         raise ModelFileError(name, f"{len(names)} mode names but the first model has {n_modes} aeroelastic modes")
     return tuple(names)
 
 
+def _check_names(path: str, key: str, names: Sequence[str]) -> None:
+    from ..errors import InvalidValueError
+    from ..mode_names import check_mode_names
+
+    try:
+        check_mode_names(names, what=f"variable {key!r}")
+    except InvalidValueError as exc:
+        raise ModelFileError(path, str(exc)) from None
+
+
+def _mode_count(path: str, key: str) -> tuple[int, int]:
+    """The number of models of the file and of aeroelastic modes of its first model (to check ``key``)."""
+    from ..errors import ModalFormError
+    from ..modal import modal_form
+
+    models = load_model_set(path)
+    try:
+        return len(models), modal_form(models[0], rigid_states=models.rigid_states).n_modes
+    except ModalFormError as exc:
+        raise ModelFileError(path, f"variable {key!r} cannot be checked: the first model has no modal form "
+                                   f"({exc})") from None
+
+
+def load_point_mode_names(path: str | os.PathLike[str]) -> tuple[tuple[str, ...], ...]:
+    """The mode names of every model of a model-set file, each point's in its own modal-form order.
+
+    Returns
+    -------
+    tuple of tuple of str
+        ``p`` rows of ``m`` names (from ``point_mode_names``, points in flat C order); one row
+        (:func:`load_mode_names`) when the file names the first model's modes only; empty when
+        it has no names.  This is what :func:`~lpv_model_server.pipeline.build_grid` takes as
+        ``mode_names``.
+
+    Raises
+    ------
+    ModelFileError
+        As :func:`load_mode_names`, and if ``point_mode_names`` does not hold ``p * m`` text
+        entries, a point's names are not distinct, or the first point's names differ from
+        ``mode_names``.
+    """
+    name = os.fspath(path)
+    flat = _text(name, _raw_variables(name), "point_mode_names")
+    first = load_mode_names(name)
+    if flat is None:
+        return (first,) if first else ()
+    p, m = _mode_count(name, "point_mode_names")
+    if len(flat) != p * m:
+        raise ModelFileError(name, f"variable 'point_mode_names' holds {len(flat)} names but the file has {p} models "
+                                   f"of {m} aeroelastic modes ({p * m} names, point by point)")
+    rows = tuple(tuple(flat[i * m:(i + 1) * m]) for i in range(p))
+    for i, row in enumerate(rows):
+        _check_names(name, f"point_mode_names (model {i})", row)
+    if first and rows[0] != first:
+        raise ModelFileError(name, "the first model's 'point_mode_names' differ from its 'mode_names'")
+    return rows
+
+
+def load_pk_flutter(path: str | os.PathLike[str]) -> dict[float, float | None]:
+    """The p-k flutter points of a model-set file: altitude (m) -> flutter Mach (``None``: none found).
+
+    Empty when the file has neither ``pk_flutter_altitude`` nor ``pk_flutter_mach``
+    (``lpv-grid generate`` writes them for sets over several altitudes).
+
+    Raises
+    ------
+    ModelFileError
+        If only one of the two is present, their lengths differ, an altitude is not finite or
+        they are not strictly increasing, or a Mach number is neither NaN nor a finite number > 0.
+    """
+    name = os.fspath(path)
+    raw = _raw_variables(name)
+    alt, mach = _numeric(name, raw, "pk_flutter_altitude"), _numeric(name, raw, "pk_flutter_mach")
+    if alt is None and mach is None:
+        return {}
+    if alt is None or mach is None:
+        have, lack = ("pk_flutter_altitude", "pk_flutter_mach") if mach is None else \
+            ("pk_flutter_mach", "pk_flutter_altitude")
+        raise ModelFileError(name, f"variable {have!r} is present but {lack!r} is not: give both or neither")
+    h, mf = _vector(name, "pk_flutter_altitude", alt), _vector(name, "pk_flutter_mach", mach)
+    if h.size != mf.size or h.size == 0:
+        raise ModelFileError(name, f"{h.size} p-k flutter altitudes but {mf.size} flutter Mach numbers")
+    if not np.all(np.isfinite(h)) or np.any(np.diff(h) <= 0):
+        raise ModelFileError(name, f"'pk_flutter_altitude' must be finite and strictly increasing, got {h.tolist()}")
+    if np.any(~np.isnan(mf) & ~(np.isfinite(mf) & (mf > 0))):
+        raise ModelFileError(name, f"'pk_flutter_mach' must hold finite numbers > 0 or NaN (none), got {mf.tolist()}")
+    return {float(a): None if math.isnan(v) else float(v) for a, v in zip(h.tolist(), mf.tolist(), strict=True)}
+
+
 # ------------------------------------------------------------------------------------- writing
 def _variables(model_set: ModelSet, axis: str, matlab: bool, stations: Mapping[str, float] | None = None,
-               mode_names: Sequence[str] = ()) -> dict[str, MatOutput]:
+               mode_names: Sequence[str] = (), point_mode_names: Sequence[Sequence[str]] = (),
+               pk_flutter: Mapping[float, float | None] | None = None) -> dict[str, MatOutput]:
     m0 = model_set[0]
     out: dict[str, MatOutput] = {}
     keys = ("A", "B", "C", "D", "E") if m0.n_disturbances else ("A", "B", "C", "D")
@@ -599,6 +688,16 @@ def _variables(model_set: ModelSet, axis: str, matlab: bool, stations: Mapping[s
         if len(set(mode_names)) != len(mode_names) or not all(mode_names):
             raise ValueError(f"mode names must be distinct and non-empty: {list(mode_names)}")
         out["mode_names"] = list(mode_names)
+    if point_mode_names:
+        if len(point_mode_names) != len(model_set) or len({len(r) for r in point_mode_names}) != 1:
+            raise ValueError(f"point_mode_names should have one row of m names per model ({len(model_set)} rows)")
+        out["point_mode_names"] = [n for row in point_mode_names for n in row]
+    if pk_flutter:
+        h = np.array(sorted(pk_flutter), dtype=np.float64)
+        mf = np.array([np.nan if pk_flutter[a] is None else pk_flutter[a] for a in sorted(pk_flutter)],
+                      dtype=np.float64)
+        out["pk_flutter_altitude"] = h.reshape(1, -1) if matlab else h
+        out["pk_flutter_mach"] = mf.reshape(1, -1) if matlab else mf
     return out
 
 
@@ -617,7 +716,8 @@ def _npz_arrays(variables: Mapping[str, MatOutput]) -> dict[str, NDArray[Any]]:
 def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
                    stack_axis: Literal["first", "last"] | None = None,
                    mat_version: Literal["5", "7.3"] = "5", stations: Mapping[str, float] | None = None,
-                   mode_names: Sequence[str] = ()) -> None:
+                   mode_names: Sequence[str] = (), point_mode_names: Sequence[Sequence[str]] = (),
+                   pk_flutter: Mapping[float, float | None] | None = None) -> None:
     """Write a model set as ``.npz`` or MATLAB ``.mat`` (chosen by the suffix), atomically.
 
     Parameters
@@ -640,6 +740,12 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
     mode_names : sequence of str, keyword-only
         Names of the first model's aeroelastic modes in modal-form order, written as
         ``mode_names`` (read back and checked by :func:`load_mode_names`).
+    point_mode_names : sequence of sequence of str, keyword-only
+        The names of every model's modes (one row per model, flat order, each in its own
+        modal-form order), written as ``point_mode_names`` (:func:`load_point_mode_names`).
+    pk_flutter : mapping of float to float or None, keyword-only
+        Altitude (m) -> the p-k flutter Mach number there (``None``: none found), written as
+        ``pk_flutter_altitude`` and ``pk_flutter_mach`` (:func:`load_pk_flutter`).
 
     Notes
     -----
@@ -666,7 +772,8 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
         raise ValueError(f"stack_axis={stack_axis!r}; expected 'first' or 'last'")
     if mat_version not in ("5", "7.3"):
         raise ValueError(f"mat_version={mat_version!r}; expected '5' or '7.3'")
-    variables = _variables(model_set, axis, matlab=suffix == ".mat", stations=stations, mode_names=mode_names)
+    variables = _variables(model_set, axis, matlab=suffix == ".mat", stations=stations, mode_names=mode_names,
+                           point_mode_names=point_mode_names, pk_flutter=pk_flutter)
     try:
         with atomic_output(name) as tmp:
             if suffix == ".npz":

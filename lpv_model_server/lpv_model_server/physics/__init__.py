@@ -5,9 +5,11 @@
   (engines, stores) on the wing;
 * :func:`generate_model_set` / :func:`assemble` - strip-theory aeroelastic LTI models of a clamped
   bending-torsion beam wing on a rigid aircraft (short period), one per Mach number;
-* :func:`flutter_analysis` - p-k flutter solution with Theodorsen's function;
+* :func:`flutter_analysis` - p-k flutter solution with Theodorsen's function (per altitude of an
+  envelope: :func:`pk_flutter_by_altitude`);
   :func:`state_space_flutter` - the onset in the generated models (to check them against p-k);
-* :func:`mode_names` - physical names of a generated model's modes ("torsion 1", "lag 3 of ...");
+* :func:`mode_names` / :func:`point_mode_names` - physical names of a generated model's modes
+  ("torsion 1", "lag 3 of ..."), of one model or of every model of a set;
 * :mod:`.unsteady` - the minimum-state approximation of the unsteady strip loads (the default);
 * :func:`track_modes` - eigenvalues of the generated models followed over Mach;
 * :mod:`.calibrate` - the offline calibration of the ``gtm-like`` preset (flutter onset and
@@ -17,9 +19,9 @@
 from .analysis import TrackedModes, track_modes
 from .beam import BeamModel, build_beam
 from .config import AircraftConfig, Distribution, FlapConfig, LumpedMass, WingConfig, list_presets, load_wing
-from .flutter import FlutterResult, StateSpaceOnset, flutter_analysis, state_space_flutter
+from .flutter import FlutterResult, StateSpaceOnset, flutter_analysis, pk_flutter_by_altitude, state_space_flutter
 from .generator import WingAssembly, assemble, build_model, generate_model_set, station_positions
-from .naming import mode_names
+from .naming import mode_names, point_mode_names
 
 __all__ = [
     "AircraftConfig",
@@ -40,6 +42,8 @@ __all__ = [
     "list_presets",
     "load_wing",
     "mode_names",
+    "pk_flutter_by_altitude",
+    "point_mode_names",
     "state_space_flutter",
     "station_positions",
     "track_modes",

@@ -30,12 +30,13 @@ import scipy.linalg
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
+from ..distributed import IN_PROCESS, Executor
 from ..errors import ConvergenceError, InvalidValueError
 from .aero import lift_slope, theodorsen
 from .config import WingConfig
 from .generator import WingAssembly, _matrices, assemble
 
-__all__ = ["FlutterResult", "StateSpaceOnset", "flutter_analysis", "state_space_flutter"]
+__all__ = ["FlutterResult", "StateSpaceOnset", "flutter_analysis", "pk_flutter_by_altitude", "state_space_flutter"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -346,3 +347,29 @@ def state_space_flutter(cfg: WingConfig | WingAssembly, *, density: float | None
                                    speed_of_sound=sos)
         prev = float(mk)
     return StateSpaceOnset(mach=None, speed=None, frequency=None, density=rho, speed_of_sound=sos)
+
+
+def _pk_flutter_mach(cfg: WingConfig) -> float | None:
+    """The p-k flutter Mach number of ``cfg`` (one call of :func:`pk_flutter_by_altitude`)."""
+    return flutter_analysis(cfg).flutter_mach
+
+
+def pk_flutter_by_altitude(cfg: WingConfig, *, executor: Executor = IN_PROCESS) -> dict[float, float | None]:
+    """The p-k flutter Mach number (:func:`flutter_analysis`) at every altitude of a wing's envelope.
+
+    Parameters
+    ----------
+    cfg : WingConfig
+        The wing; its ``altitudes`` (or its one ``altitude``) are the altitudes, each analysed
+        as the 1-D wing at that altitude, exactly as :func:`.generate_model_set` generates it.
+    executor : Executor, keyword-only
+        Where the analyses run, one call per altitude (in process by default).
+
+    Returns
+    -------
+    dict of float to float or None
+        Altitude (m) -> flutter Mach number (``None``: no flutter in the solver's speed range).
+    """
+    alts = [float(h) for h in (cfg.altitudes or (cfg.altitude,))]
+    cfgs = [cfg.with_changes(altitude=h, altitudes=()) for h in alts]
+    return dict(zip(alts, executor.map(_pk_flutter_mach, {"cfg": cfgs}, stage="p-k flutter"), strict=True))

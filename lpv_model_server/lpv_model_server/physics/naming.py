@@ -18,15 +18,18 @@ partition excluded) is named from its eigenvector:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import NDArray
 
 from ..modal import modal_form
 from ..model import StateSpaceModel
 from .generator import WingAssembly
 
-__all__ = ["mode_names"]
+__all__ = ["mode_names", "point_mode_names"]
 
 
 def _lag_label(state_name: str) -> str:
@@ -50,6 +53,25 @@ def mode_names(asm: WingAssembly, model: StateSpaceModel) -> tuple[str, ...]:
     tuple of str
         One distinct name per aeroelastic mode of ``modal_form(model, rigid_states=(0, 1))``.
     """
+    return point_mode_names(asm, [model])[0]
+
+
+def point_mode_names(asm: WingAssembly, models: Sequence[StateSpaceModel]) -> tuple[tuple[str, ...], ...]:
+    """:func:`mode_names` of every model (one row per model, each in its own modal-form order).
+
+    The wing's energy matrices are formed once for all models.
+    """
+    beam = asm.beam
+    is_t = np.zeros(beam.mass.shape[0], dtype=bool)
+    is_t[2::3] = True
+    # kinetic energy of the physical shape Phi eta, bending and torsion dofs apart: eta^H (Phi^T M Phi) eta
+    mb = beam.modes.T @ np.where(~is_t[:, None] & ~is_t[None, :], beam.mass, 0.0) @ beam.modes
+    mt = beam.modes.T @ np.where(is_t[:, None] & is_t[None, :], beam.mass, 0.0) @ beam.modes
+    return tuple(_names(asm, model, mb, mt) for model in models)
+
+
+def _names(asm: WingAssembly, model: StateSpaceModel, mb: NDArray[np.float64],
+           mt: NDArray[np.float64]) -> tuple[str, ...]:
     m = asm.n_modes
     core = slice(2, 2 + 2 * m)
     mm = modal_form(model, rigid_states=(0, 1))
@@ -60,17 +82,13 @@ def mode_names(asm: WingAssembly, model: StateSpaceModel) -> tuple[str, ...]:
     ks = [int(np.argmin(np.abs(lam - z))) for z in mm.eigenvalues]
     is_lag = [float(part[2 + 2 * m:, k].sum()) > float(part[core, k].sum()) for k in ks]
     beam = asm.beam
-    is_t = np.zeros(beam.mass.shape[0], dtype=bool)
-    is_t[2::3] = True
-    mb = np.where(~is_t[:, None] & ~is_t[None, :], beam.mass, 0.0)
-    mt = np.where(is_t[:, None] & is_t[None, :], beam.mass, 0.0)
     names: list[str] = [""] * len(ks)
     count = {"bending": 0, "torsion": 0}
     for j, k in enumerate(ks):
         if is_lag[j]:
             continue
-        u = beam.modes @ vr[2:2 + m, k]
-        eb, et = float(np.real(u.conj() @ mb @ u)), float(np.real(u.conj() @ mt @ u))
+        eta = vr[2:2 + m, k]
+        eb, et = float(np.real(eta.conj() @ mb @ eta)), float(np.real(eta.conj() @ mt @ eta))
         kind = "torsion" if et > eb else "bending"
         count[kind] += 1
         names[j] = f"{kind} {count[kind]}"

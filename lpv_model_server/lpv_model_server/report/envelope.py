@@ -6,15 +6,18 @@ Drawn over the first two axes; with more axes each map shows the worst case over
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.colors import LogNorm, TwoSlopeNorm
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from ..pipeline import BuildResult
 from ._common import FloatArray, new_figure
 
-__all__ = ["damping_map", "fig_error_map", "fig_flutter_boundary", "fig_retained_subgrid"]
+__all__ = ["damping_map", "fig_error_map", "fig_flutter_boundary", "fig_retained_subgrid", "unstable_mode_names"]
 
 
 def _label(name: str) -> str:
@@ -30,8 +33,23 @@ def damping_map(result: BuildResult) -> FloatArray:
     return np.asarray(full.reshape(*full.shape[:2], -1).min(axis=2), dtype=float)
 
 
-def fig_flutter_boundary(result: BuildResult) -> Figure:
-    """The least damping ratio over the first two axes, its zero contour (the flutter boundary) drawn."""
+def unstable_mode_names(result: BuildResult) -> list[str]:
+    """Names of the aligned modes unstable at some grid point (the flutter modes), by aligned index."""
+    eig = result.alignment.eigenvalues
+    return [result.mode_names[int(j)] for j in np.flatnonzero((eig.real > 0).any(axis=0))]
+
+
+def fig_flutter_boundary(result: BuildResult, pk_flutter: Mapping[float, float | None] | None = None) -> Figure:
+    """The least damping ratio over the first two axes, its zero contour (the flutter boundary) drawn.
+
+    Parameters
+    ----------
+    result : BuildResult
+    pk_flutter : mapping of float to float or None, optional
+        Altitude (m) -> the p-k solver's flutter Mach number there (``None``: none found), as
+        :func:`~lpv_model_server.io.load_pk_flutter` reads it from the model-set file.  On a Mach x
+        altitude grid it is drawn as the second boundary, the p-k flutter Mach per altitude.
+    """
     g = result.models.grid
     x, y = g.values[0], g.values[1]
     z = damping_map(result)
@@ -41,11 +59,22 @@ def fig_flutter_boundary(result: BuildResult) -> Figure:
     norm = TwoSlopeNorm(vcenter=0.0, vmin=min(float(z.min()), -1e-6 * lim), vmax=max(float(z.max()), 1e-6 * lim))
     mesh = ax.pcolormesh(x, y, z.T, shading="nearest", cmap=colormaps["RdBu"], norm=norm)
     fig.colorbar(mesh, ax=ax, label="least aeroelastic damping ratio ζ")
+    handles: list[Line2D] = []
     if z.min() < 0 < z.max() and x.size > 1 and y.size > 1:
         cs = ax.contour(x, y, z.T, levels=[0.0], colors="k", linewidths=2.0)
         ax.clabel(cs, fmt={0.0: "ζ = 0 (flutter)"}, fontsize=8)
+        # a contour set has no legend entry of its own: a proxy line says what it is
+        handles.append(Line2D([], [], color="k", lw=2.0, label="state-space models, ζ = 0: "
+                              + ", ".join(unstable_mode_names(result))))
+    if pk_flutter and g.names[:2] == ("mach", "altitude"):
+        found = sorted((h, mf) for h, mf in pk_flutter.items() if mf is not None)
+        (pk_line,) = ax.plot([mf for _h, mf in found], [h for h, _mf in found], "o--", color="tab:green", lw=2.0, ms=6,
+                             label="p-k solver (Theodorsen): flutter Mach per altitude")
+        handles.append(pk_line)
     xx, yy = np.meshgrid(x, y, indexing="ij")
     ax.plot(xx.ravel(), yy.ravel(), ".", color="0.3", ms=3)
+    if handles:
+        ax.legend(handles=handles, loc="lower left", fontsize=8)
     ax.set_xlabel(_label(g.names[0]))
     ax.set_ylabel(_label(g.names[1]))
     more = "" if g.ndim == 2 else f" (least over {', '.join(g.names[2:])})"

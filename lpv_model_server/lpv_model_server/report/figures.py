@@ -87,7 +87,7 @@ def fig_alignment(result: BuildResult) -> Figure:
     left, right = fig.subplots(1, 2, sharey=True)
     for k in range(m):
         left.plot(mach, scrambled[:, k], color="0.6", lw=0.8)
-        right.plot(mach, aligned[:, k], color=_mode_color(k), lw=1.2, label=f"mode {k}")
+        right.plot(mach, aligned[:, k], color=_mode_color(k), lw=1.2, label=result.mode_names[k])
     # Markers carry the aligned identity: on the left the colours of a slot change where modes swap order.
     identity = np.argsort(al.permutations, axis=1)  # identity[i, k]: aligned mode in slot k of point i
     left.scatter(np.repeat(mach, m), scrambled.ravel(), s=16, zorder=3,
@@ -103,7 +103,7 @@ def fig_alignment(result: BuildResult) -> Figure:
     pos = aligned[aligned > 0]
     if pos.size and float(pos.max()) > 20.0 * float(pos.min()):
         left.set_yscale("log")
-    if m <= 20:
+    if m <= 40:
         right.legend(fontsize="x-small", ncol=2 if m > 10 else 1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
@@ -163,7 +163,7 @@ def fig_mode_frequency_response(result: BuildResult, mode: int) -> Figure:
         axes[0].loglog(omega, _block_gain(mm.model, mm.block(before[i]), omega), color=col, lw=1.0)
         axes[1].loglog(omega, _block_gain(mm.model, mm.block(mode), omega), color=col, lw=1.0)
     axes[0].set_title(f"before alignment: mode #{slot} of each point's frequency order")
-    axes[1].set_title(f"after alignment: aligned mode #{mode}")
+    axes[1].set_title(f"after alignment: aligned mode #{mode} ({result.mode_names[mode]})")
     axes[0].set_ylabel("peak gain σ_max of the modal transfer function")
     for ax in axes:
         ax.set_xlabel("frequency ω (rad/s)")
@@ -323,8 +323,9 @@ def fig_modal_costs(result: BuildResult, costs: FloatArray, composite: FloatArra
     vals = [float(composite[j]) for j in order]
     colors = ["tab:blue" if j in retained else "0.6" for j in order]
     right.bar(range(len(order)), vals, color=colors)
-    right.set_xticks(range(len(order)), [str(j) for j in order])
-    right.set_xlabel("aligned mode index (ranked)")
+    right.set_xticks(range(len(order)), [f"{j}: {result.mode_names[j]}" for j in order], rotation=90,
+                     fontsize="x-small")
+    right.set_xlabel("aligned mode (ranked)")
     right.set_ylabel("composite modal cost M_j")
     right.set_title("composite cost (blue: retained modes)")
     right.grid(True, axis="y", alpha=0.3)

@@ -6,7 +6,9 @@ the ``rosbags`` library and writes PNG figures, ``flight_summary.json`` and ``in
 
 * Mach over time: the raw input (invalid samples marked at the bottom) and the Mach of each
   published model, coloured by its status (OK, CLAMPED, HELD);
-* damping ratio of every served mode and the least one over time, with the unstable spans shaded;
+* damping ratio of every served mode (labelled with the name the node published: ``"torsion 1"``,
+  or ``"mode k (w rad/s)"`` for a set without names) and the least one over time, with the unstable
+  spans shaded; the summary names the modes unstable at the first unstable model;
 * wing-tip responses: the peak tip bending and torsion of each published response over time, and
   a few responses overlaid;
 * diagnostics: the level of every diagnostic over time, events marked.
@@ -24,11 +26,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from ..errors import LpvError
 from ._common import FloatArray, new_figure, save_figure
 
-__all__ = ["FlightRecord", "read_flight", "write_flight_report"]
+__all__ = ["FlightRecord", "fig_damping", "read_flight", "write_flight_report"]
 
 _STATUS = ("OK", "CLAMPED", "HELD")
 _LEVEL = ("OK", "WARN", "ERROR", "STALE")
@@ -156,7 +159,8 @@ def _fig_mach(rec: FlightRecord, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def _fig_damping(rec: FlightRecord, path: Path) -> Path:
+def fig_damping(rec: FlightRecord) -> Figure:
+    """The damping ratio of every served mode over time, one line per mode labelled with its published name."""
     fig = new_figure(10, 5)
     ax = fig.add_subplot()
     t = np.asarray(rec.model_t)
@@ -174,7 +178,7 @@ def _fig_damping(rec: FlightRecord, path: Path) -> Path:
     ax.set_title("Damping ratio of the served modes (shaded: an unstable mode)")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=7, ncol=2)
-    return save_figure(fig, path)
+    return fig
 
 
 def _fig_tip(rec: FlightRecord, path: Path) -> Path:
@@ -233,7 +237,9 @@ def _summary(rec: FlightRecord, bag: Path) -> dict[str, Any]:
         "responses": len(rec.resp_t),
         "diagnostics": len(rec.diag_t),
         "least_damping_ratio": float(least.min()) if least.size else None,
-        "first_unstable": None if onset is None else {"t": rec.model_t[onset], "mach": rec.model_mach[onset]},
+        "first_unstable": None if onset is None else {
+            "t": rec.model_t[onset], "mach": rec.model_mach[onset],
+            "modes": [n for n, zj in zip(rec.mode_names, z[onset], strict=True) if zj < 0]},
         "events": events,
     }
 
@@ -244,7 +250,7 @@ def write_flight_report(bag: str | Path, out_dir: str | Path) -> list[Path]:
     rec = read_flight(bag)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figs = [_fig_mach(rec, out / "flight_mach.png"), _fig_damping(rec, out / "flight_damping.png"),
+    figs = [_fig_mach(rec, out / "flight_mach.png"), save_figure(fig_damping(rec), out / "flight_damping.png"),
             _fig_tip(rec, out / "flight_tip_response.png"), _fig_diagnostics(rec, out / "flight_diagnostics.png")]
     summary = _summary(rec, bag)
     js = out / "flight_summary.json"

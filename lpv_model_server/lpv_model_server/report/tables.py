@@ -88,7 +88,7 @@ def write_cost_table(result: BuildResult, composite: FloatArray, path: Path) -> 
 
     Columns: ``rank`` (1-based), ``mode`` (aligned index, 0-based), ``total_cost``,
     ``share`` and ``cumulative_share`` of ``sum |M_j|``, ``retained`` and
-    ``unstable`` flags (0/1).
+    ``unstable`` flags (0/1), ``name`` (the mode's name, :attr:`.BuildResult.mode_names`).
     """
     order = ranking(composite)
     total = float(np.sum(np.abs(composite[order]))) if order else 0.0
@@ -96,11 +96,11 @@ def write_cost_table(result: BuildResult, composite: FloatArray, path: Path) -> 
     acc = 0.0
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["rank", "mode", "total_cost", "share", "cumulative_share", "retained", "unstable"])
+        w.writerow(["rank", "mode", "total_cost", "share", "cumulative_share", "retained", "unstable", "name"])
         for r, j in enumerate(order, start=1):
             v = float(composite[j])
             share = abs(v) / total if total > 0 else 0.0
             acc += share
             w.writerow([r, j, f"{v:.10g}", f"{share:.6f}", f"{acc:.6f}", int(j in cm.retained),
-                        int(bool(cm.unstable[j]))])
+                        int(bool(cm.unstable[j])), result.mode_names[j]])
     return path

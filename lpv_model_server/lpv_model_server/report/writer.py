@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import html
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -48,7 +49,7 @@ def _dropped_examples(result: BuildResult, count: int = 2) -> list[int]:
     return sorted(worst)
 
 
-def _plan_envelope(result: BuildResult, out: Path) -> list[_Item]:
+def _plan_envelope(result: BuildResult, out: Path, pk_flutter: Mapping[float, float | None]) -> list[_Item]:
     """The figures of a build on several axes: flutter boundary, retained sub-grid, error map, modal costs."""
     red, cm = result.reduction, result.cmca
     g = result.models.grid
@@ -64,7 +65,10 @@ def _plan_envelope(result: BuildResult, out: Path) -> list[_Item]:
     return [
         _Item("env01_flutter_boundary.png",
               f"Least damping ratio of the aligned aeroelastic modes over {axes}; the black line is its zero contour, "
-              "the flutter boundary (right of it a mode is unstable).", lambda: E.fig_flutter_boundary(result), []),
+              "the flutter boundary of the state-space models (right of it a mode is unstable)"
+              + (", the green line the p-k solver's flutter Mach at each altitude (stored in the model-set file by "
+                 "lpv-grid generate)" if pk_flutter else "") + ".",
+              lambda: E.fig_flutter_boundary(result, pk_flutter), []),
         _Item("env02_retained_subgrid.png",
               f"The retained tensor sub-grid ({' x '.join(str(len(r)) for r in red.retained_axes)} = "
               f"{len(red.retained)} of {len(result.models)} points) over the full grid.",
@@ -80,9 +84,10 @@ def _plan_envelope(result: BuildResult, out: Path) -> list[_Item]:
     ]
 
 
-def _plan(result: BuildResult, out: Path, deltas: Sequence[float] | None, norms: Sequence[Metric]) -> list[_Item]:
+def _plan(result: BuildResult, out: Path, deltas: Sequence[float] | None, norms: Sequence[Metric],
+          pk_flutter: Mapping[float, float | None]) -> list[_Item]:
     if result.models.grid.ndim > 1:
-        return _plan_envelope(result, out)
+        return _plan_envelope(result, out, pk_flutter)
     al, red, cm = result.alignment, result.reduction, result.cmca
     par = result.models.parameter
     pname = "Mach" if result.models.parameter_name.lower() == "mach" else result.models.parameter_name
@@ -209,6 +214,7 @@ def _key_numbers(result: BuildResult) -> list[tuple[str, str]]:
             ("inconsistent faces", str(len(s["inconsistent_faces"]))),
             ("retained modes (aligned index)", ", ".join(str(j) for j in cm.retained)),
             ("unstable modes", ", ".join(str(j) for j in unstable) if unstable else "none"),
+            *_name_rows(result, s),
             ("states full → reduced", f"{s['n_states_full']} → {s['n_states_reduced']}"),
         ]
     return [
@@ -223,9 +229,21 @@ def _key_numbers(result: BuildResult) -> list[tuple[str, str]]:
         ("retained modes (aligned index)", ", ".join(str(j) for j in cm.retained)
          + (f" (forced, unstable somewhere: {', '.join(str(j) for j in cm.forced)})" if cm.forced else "")),
         ("unstable modes", ", ".join(str(j) for j in unstable) if unstable else "none"),
+        *_name_rows(result, s),
         ("CMCA ranking variant", cm.variant),
         ("states full → reduced", f"{s['n_states_full']} → {s['n_states_reduced']}"),
     ]
+
+
+def _name_rows(result: BuildResult, s: dict[str, Any]) -> list[tuple[str, str]]:
+    """The key numbers' rows of the mode names: retained and unstable modes by name, and the warnings."""
+    def named(modes: Sequence[int]) -> str:
+        return ", ".join(f"{j}: {result.mode_names[j]}" for j in modes) or "none"
+
+    warnings = "; ".join(w["message"] for w in s["mode_name_warnings"])
+    return [("retained modes by name", named(result.cmca.retained)),
+            ("unstable modes by name", named(s["unstable_modes"])),
+            ("mode names", f"from {s['mode_names_source']}" + (f"; warnings: {warnings}" if warnings else ""))]
 
 
 def _index_html(result: BuildResult, items: Sequence[_Item], extra: Sequence[Path]) -> str:
@@ -268,7 +286,8 @@ Indices (grid points, aligned modes) are 0-based.</p>
 
 def write_report(result: BuildResult, out_dir: str | Path, *, sweep_deltas: Sequence[float] | None = None,
                  progress: Progress | None = None,
-                 sweep_norms: Sequence[Metric] | None = None) -> list[Path]:
+                 sweep_norms: Sequence[Metric] | None = None,
+                 pk_flutter: Mapping[float, float | None] | None = None) -> list[Path]:
     """Write the report of a build: PNG figures, CSV tables and ``index.html``.
 
     Parameters
@@ -287,6 +306,9 @@ def write_report(result: BuildResult, out_dir: str | Path, *, sweep_deltas: Sequ
         ``HINF_SWEEP_MAX_MODES`` aeroelastic modes, else only ``"h2"``: each
         sigma-Hinf error is a Hamiltonian iteration on the difference system,
         and a sweep needs hundreds of them (minutes on a 20-mode set).
+    pk_flutter : mapping of float to float or None, optional, keyword-only
+        Altitude (m) -> the p-k flutter Mach number (:func:`~lpv_model_server.io.load_pk_flutter`):
+        the envelope report's flutter boundary then shows it next to the state-space models' one.
 
     Returns
     -------
@@ -297,7 +319,7 @@ def write_report(result: BuildResult, out_dir: str | Path, *, sweep_deltas: Sequ
     out.mkdir(parents=True, exist_ok=True)
     default: tuple[Metric, ...] = ("h2", "hinf") if result.alignment.n_modes <= HINF_SWEEP_MAX_MODES else ("h2",)
     norms = default if sweep_norms is None else tuple(sweep_norms)
-    items = _plan(result, out, sweep_deltas, norms)
+    items = _plan(result, out, sweep_deltas, norms, pk_flutter or {})
     pngs: list[Path] = []
     for k, it in enumerate(items, start=1):
         fig = it.build()
