@@ -129,10 +129,12 @@ def _generate(args: argparse.Namespace) -> int:
         ms = generate_model_set(asm, executor=ex)
         # The p-k flutter point of every altitude of an envelope, for the report's second boundary.
         pk = pk_flutter_by_altitude(cfg, executor=ex) if len(cfg.altitudes) > 1 else None
-    # The names depend on the beam's mode shapes only, the same at every altitude.
+    # The names depend on the beam's mode shapes only, the same at every altitude.  Every point's are
+    # written when the points have equally many modes (else the set cannot be aligned anyway).
     names = point_mode_names(asm, ms.models)
+    same = len({len(row) for row in names}) == 1
     save_model_set(ms, args.output, mat_version=args.mat_version, stations=station_positions(cfg),
-                   mode_names=names[0], point_mode_names=names, pk_flutter=pk)
+                   mode_names=names[0], point_mode_names=names if same else (), pk_flutter=pk)
     prog.note(f"wrote {args.output}: {len(ms)} models, {ms[0].n_states} states, {_axes_text(ms.grid)}")
     return EXIT_OK
 

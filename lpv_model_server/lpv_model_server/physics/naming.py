@@ -4,8 +4,12 @@ Each mode of the model's modal form (:func:`~lpv_model_server.modal.modal_form`,
 partition excluded) is named from its eigenvector:
 
 * the Perez-Arriaga participation factors ``|w_k[s] v_k[s]|`` (scale-free) split it between the
-  structural states (``eta``, ``eta'``) and the aerodynamic lag states; a mode mostly in the lag
-  states is a lag;
+  structural states (``eta``, ``eta'``) and the aerodynamic lag states.  The lags are real modes
+  (each lag state is a first-order state: it gives a real root, the structural modes are the
+  oscillatory pairs): of the real modes, as many as there are lag states, those with the largest
+  participation in the lag states, are the lags, whatever their share (near flutter a lag root
+  can have more participation in the structure than in its own state, and is still that lag);
+  further real modes (an overdamped structural mode) are structural;
 * a structural mode is a torsion mode when more than half of its kinetic energy (the beam's mass
   matrix on the physical shape ``Phi eta``, bending and torsion degrees of freedom apart, as the
   in-vacuo labels of :mod:`.beam`) is in torsion, a bending mode otherwise; each kind is numbered
@@ -80,7 +84,10 @@ def _names(asm: WingAssembly, model: StateSpaceModel, mb: NDArray[np.float64],
     part = np.abs(wl.T * vr)                              # (n, n): state s, eigenvalue k
     part /= part.sum(axis=0, keepdims=True)
     ks = [int(np.argmin(np.abs(lam - z))) for z in mm.eigenvalues]
-    is_lag = [float(part[2 + 2 * m:, k].sum()) > float(part[core, k].sum()) for k in ks]
+    lag_share = [float(part[2 + 2 * m:, k].sum()) - float(part[core, k].sum()) for k in ks]
+    real = sorted((j for j, size in enumerate(mm.block_sizes) if size == 1), key=lambda j: -lag_share[j])
+    lags = set(real[:model.n_states - 2 - 2 * m])
+    is_lag = [j in lags for j in range(len(ks))]
     beam = asm.beam
     names: list[str] = [""] * len(ks)
     count = {"bending": 0, "torsion": 0}
