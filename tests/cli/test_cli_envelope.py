@@ -128,3 +128,43 @@ def test_yaml_altitude_list_makes_a_two_axis_set(tmp_path: Path) -> None:
     assert main(["generate", "--preset", str(wing), "-o", str(out), "--quiet"]) == 0
     ms = load_model_set(out)
     assert ms.parameter_names == ("mach", "altitude") and ms.shape[1] == 2
+
+
+def test_both_flutter_boundaries_are_drawn_and_agree_at_every_altitude(envelope: Path) -> None:
+    """The envelope report draws the state-space models' flutter boundary (the zero-damping contour on the
+    grid and the onset from the eigenvalues, refined between grid points) and the p-k solver's flutter
+    Mach per altitude, both stored by generate; at every altitude they agree within 0.01 Mach (issue 12,
+    item 3).  Read from the figure's artists."""
+    from matplotlib.contour import ContourSet
+
+    from lpv_model_server.io import load_flutter_points, load_point_mode_names
+    from lpv_model_server.physics import flutter_analysis, state_space_flutter
+    from lpv_model_server.report.envelope import fig_flutter_boundary
+
+    ms = load_model_set(envelope)
+    alts = ms.grid.values[1].tolist()
+    points = load_flutter_points(envelope)
+    assert list(points) == alts
+    # the stored points are the solvers' on the 1-D wing at that altitude (the scan from the set's lowest Mach)
+    cfg = load_wing("gtm-like-envelope")
+    top = cfg.with_changes(altitude=alts[-1], altitudes=())
+    assert points[alts[-1]] == (flutter_analysis(top).flutter_mach, state_space_flutter(top, start=0.5).mach)
+    res = build_grid(ms, delta=5.0, energy=0.9, allow_inconsistent=True, mode_names=load_point_mode_names(envelope))
+    ax = fig_flutter_boundary(res, points).axes[0]
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(texts) == 3 and texts[0].startswith("state-space models on the grid, ζ = 0: ")
+    assert "torsion 1" in texts[0] and texts[1].startswith("state-space models: onset") and texts[2].startswith("p-k")
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    ss_line, pk_line = lines[texts[1]], lines[texts[2]]
+    assert list(ss_line.get_ydata()) == alts == list(pk_line.get_ydata())
+    for h, ss, pk in zip(alts, ss_line.get_xdata(), pk_line.get_xdata(), strict=True):
+        assert (pk, ss) == points[h] and abs(ss - pk) < 0.01, (h, ss, pk)
+    # The contour crosses each altitude line at a vertex of that altitude (marching squares on the grid),
+    # inside the grid interval where the eigenvalue onset is: it is the onset up to the grid's resolution.
+    (contour,) = [c for c in ax.collections if isinstance(c, ContourSet)]
+    xy = np.concatenate([p.vertices for p in contour.get_paths()])
+    mach = ms.grid.values[0]
+    for h, ss in zip(alts, ss_line.get_xdata(), strict=True):
+        k = int(np.searchsorted(mach, ss))
+        on = xy[np.abs(xy[:, 1] - h) < 1e-6 * h, 0]
+        assert on.size and mach[k - 1] < on.min() < mach[k], (h, on, ss)

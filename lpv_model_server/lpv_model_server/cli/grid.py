@@ -90,7 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--json", help="write the table as JSON here (else printed)")
 
     fl = sub.add_parser("flutter", parents=[common], help="p-k flutter analysis of a wing",
-                        description="Flutter speed, frequency and mode by the p-k method with Theodorsen's function.")
+                        description="Flutter speed, frequency and mode by the p-k method with Theodorsen's "
+                        "function, and the onset from the eigenvalues of the generated models; for an envelope "
+                        "also both at each of its altitudes.")
     fl.add_argument("--preset", default="goland", help="preset name or wing YAML file")
     fl.add_argument("--density", type=positive_number, default=None, help="air density (kg/m^3); default from altitude")
     fl.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -114,9 +116,9 @@ def _generate(args: argparse.Namespace) -> int:
     from ..io import save_model_set
     from ..physics import (
         assemble,
+        flutter_by_altitude,
         generate_model_set,
         load_wing,
-        pk_flutter_by_altitude,
         point_mode_names,
         station_positions,
     )
@@ -127,14 +129,14 @@ def _generate(args: argparse.Namespace) -> int:
     with open_executor(scheduler=args.scheduler, workers=args.workers, progress=prog,
                        timeout=args.connect_timeout) as ex:
         ms = generate_model_set(asm, executor=ex)
-        # The p-k flutter point of every altitude of an envelope, for the report's second boundary.
-        pk = pk_flutter_by_altitude(cfg, executor=ex) if len(cfg.altitudes) > 1 else None
+        # The flutter points (p-k, eigenvalues) of every altitude of an envelope, for the report's boundaries.
+        flutter = flutter_by_altitude(cfg, executor=ex) if len(cfg.altitudes) > 1 else None
     # The names depend on the beam's mode shapes only, the same at every altitude.  Every point's are
     # written when the points have equally many modes (else the set cannot be aligned anyway).
     names = point_mode_names(asm, ms.models)
     same = len({len(row) for row in names}) == 1
     save_model_set(ms, args.output, mat_version=args.mat_version, stations=station_positions(cfg),
-                   mode_names=names[0], point_mode_names=names if same else (), pk_flutter=pk)
+                   mode_names=names[0], point_mode_names=names if same else (), flutter=flutter)
     prog.note(f"wrote {args.output}: {len(ms)} models, {ms[0].n_states} states, {_axes_text(ms.grid)}")
     return EXIT_OK
 
@@ -237,7 +239,7 @@ def _plain(value: Any) -> Any:
 
 
 def _flutter(args: argparse.Namespace) -> int:
-    from ..physics import assemble, flutter_analysis, load_wing, state_space_flutter
+    from ..physics import assemble, flutter_analysis, flutter_by_altitude, load_wing, state_space_flutter
 
     cfg = load_wing(args.preset)
     asm = assemble(cfg)
@@ -250,6 +252,9 @@ def _flutter(args: argparse.Namespace) -> int:
     data["state_space"]["lag_fit_error"] = None if asm.lags is None else asm.lags.fit_error
     pk_mach, ss_mach = res.flutter_mach, onset.mach
     data["mach_difference"] = ss_mach - pk_mach if ss_mach is not None and pk_mach is not None else None
+    if len(cfg.altitudes) > 1 and args.density is None:  # an envelope: both onsets at each of its altitudes
+        data["altitudes"] = [{"altitude": h, "pk_flutter_mach": pt.pk_mach, "state_space_flutter_mach":
+                              pt.state_space_mach} for h, pt in flutter_by_altitude(cfg).items()]
     if args.json:
         print(json.dumps(data, indent=2))
     else:
@@ -261,6 +266,9 @@ def _flutter(args: argparse.Namespace) -> int:
         for key in ("mach", "speed", "frequency", "n_states", "lag_fit_error"):
             print(f"state_space_flutter_{key}: {data['state_space'][key]}")
         print(f"mach_difference: {data['mach_difference']}")
+        for row in data.get("altitudes", []):
+            print(f"altitude {row['altitude']:g} m: pk_flutter_mach {row['pk_flutter_mach']}, "
+                  f"state_space_flutter_mach {row['state_space_flutter_mach']}")
     return EXIT_OK
 
 
@@ -301,7 +309,7 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from ..io import load_grid, load_model_set, load_pk_flutter, load_point_mode_names, model_set_hash
+    from ..io import load_flutter_points, load_grid, load_model_set, load_point_mode_names, model_set_hash
     from ..pipeline import build_grid
     from ..report import write_report
 
@@ -325,7 +333,7 @@ def _report(args: argparse.Namespace) -> int:
                                 "points and modes")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    files = write_report(result, out, progress=prog, pk_flutter=load_pk_flutter(args.models))
+    files = write_report(result, out, progress=prog, flutter=load_flutter_points(args.models))
     prog.note(f"wrote {len(files)} files to {out} (open {out / 'index.html'})")
     return EXIT_OK
 

@@ -15,10 +15,11 @@ rename).  Every defect of a file raises
 from .grid_file import SCHEMA_VERSION, grid_id, load_grid, save_grid
 from .hashing import model_set_hash
 from .modelset_files import (
+    FlutterPoint,
     StackAxis,
+    load_flutter_points,
     load_mode_names,
     load_model_set,
-    load_pk_flutter,
     load_point_mode_names,
     load_stations,
     save_model_set,
@@ -26,12 +27,13 @@ from .modelset_files import (
 
 __all__ = [
     "SCHEMA_VERSION",
+    "FlutterPoint",
     "StackAxis",
     "grid_id",
+    "load_flutter_points",
     "load_grid",
     "load_mode_names",
     "load_model_set",
-    "load_pk_flutter",
     "load_point_mode_names",
     "load_stations",
     "model_set_hash",

@@ -26,9 +26,9 @@ name                    content                                                 
 ``point_mode_names``    the same for every model: ``p * m`` names, point by point  no
                         (flat C order), each point's in its own modal-form order;
                         see :func:`load_point_mode_names`
-``pk_flutter_altitude`` altitudes (m) and the p-k solver's flutter Mach number at  no
-``pk_flutter_mach``     each (NaN: none in the solver's range), both or neither;
-                        see :func:`load_pk_flutter`
+``flutter_altitude``    altitudes (m), the p-k solver's flutter Mach number at     no
+``pk_flutter_mach``     each and the state-space models' onset (NaN: none in the
+``ss_flutter_mach``     range); all three or none; see :func:`load_flutter_points`
 ======================  =========================================================  =========
 
 Several scheduling parameters (N-D envelopes)
@@ -74,7 +74,7 @@ import math
 import os
 import re
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,22 +86,38 @@ from .atomic import atomic_output
 from .matlab_files import MatOutput, MatValue, Unreadable, read_mat, write_mat_v5, write_mat_v73
 from .npz_container import check_readable, read_npz, write_npz
 
-__all__ = ["StackAxis", "load_mode_names", "load_model_set", "load_pk_flutter", "load_point_mode_names",
-           "load_stations", "save_model_set"]
+__all__ = ["FlutterPoint", "StackAxis", "load_flutter_points", "load_mode_names", "load_model_set",
+           "load_point_mode_names", "load_stations", "save_model_set"]
 
 StackAxis = Literal["auto", "first", "last"]
 _AXES = ("first", "last")
 _STACKS = ("A", "B", "C", "D", "E")
 _NAME_KEYS = ("state_names", "input_names", "disturbance_names", "output_names")
 VARIABLES = (*_STACKS, "mach", "rigid_states", *_NAME_KEYS, "stack_axis", "parameter_name", "index_base",
-             "station_names", "station_positions", "mode_names", "point_mode_names", "pk_flutter_altitude",
-             "pk_flutter_mach", "parameter_names")
+             "station_names", "station_positions", "mode_names", "point_mode_names", "flutter_altitude",
+             "pk_flutter_mach", "ss_flutter_mach", "parameter_names")
 #: Names an axis of an N-D set cannot have (they are the file's other variables).
 _RESERVED = frozenset(VARIABLES) - {"mach"}
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 _AXIS_TEXT = {"first": "grid index first, (p, rows, cols)", "last": "grid index last, MATLAB's (rows, cols, p)"}
 
 Raw = Mapping[str, "MatValue | Unreadable"]
+_FLUTTER = ("flutter_altitude", "pk_flutter_mach", "ss_flutter_mach")
+
+
+class FlutterPoint(NamedTuple):
+    """The flutter onset at one altitude, Mach number (``None``: none in the analysed range).
+
+    Attributes
+    ----------
+    pk_mach : float or None
+        By the p-k solver (Theodorsen's function), :func:`~lpv_model_server.physics.flutter_analysis`.
+    state_space_mach : float or None
+        From the eigenvalues of the state-space models, :func:`~lpv_model_server.physics.state_space_flutter`.
+    """
+
+    pk_mach: float | None
+    state_space_mach: float | None
 
 
 # ------------------------------------------------------------------------------------- reading
@@ -614,41 +630,48 @@ def load_point_mode_names(path: str | os.PathLike[str]) -> tuple[tuple[str, ...]
     return rows
 
 
-def load_pk_flutter(path: str | os.PathLike[str]) -> dict[float, float | None]:
-    """The p-k flutter points of a model-set file: altitude (m) -> flutter Mach (``None``: none found).
+def load_flutter_points(path: str | os.PathLike[str]) -> dict[float, FlutterPoint]:
+    """The flutter points of a model-set file: altitude (m) -> :class:`FlutterPoint`.
 
-    Empty when the file has neither ``pk_flutter_altitude`` nor ``pk_flutter_mach``
-    (``lpv-grid generate`` writes them for sets over several altitudes).
+    Empty when the file has none of ``flutter_altitude``, ``pk_flutter_mach`` and
+    ``ss_flutter_mach`` (``lpv-grid generate`` writes them for sets over several altitudes).
 
     Raises
     ------
     ModelFileError
-        If only one of the two is present, their lengths differ, an altitude is not finite or
+        If only some of the three are present, their lengths differ, an altitude is not finite or
         they are not strictly increasing, or a Mach number is neither NaN nor a finite number > 0.
     """
     name = os.fspath(path)
     raw = _raw_variables(name)
-    alt, mach = _numeric(name, raw, "pk_flutter_altitude"), _numeric(name, raw, "pk_flutter_mach")
-    if alt is None and mach is None:
+    found = {k: _numeric(name, raw, k) for k in _FLUTTER}
+    have = [k for k, v in found.items() if v is not None]
+    if not have:
         return {}
-    if alt is None or mach is None:
-        have, lack = ("pk_flutter_altitude", "pk_flutter_mach") if mach is None else \
-            ("pk_flutter_mach", "pk_flutter_altitude")
-        raise ModelFileError(name, f"variable {have!r} is present but {lack!r} is not: give both or neither")
-    h, mf = _vector(name, "pk_flutter_altitude", alt), _vector(name, "pk_flutter_mach", mach)
-    if h.size != mf.size or h.size == 0:
-        raise ModelFileError(name, f"{h.size} p-k flutter altitudes but {mf.size} flutter Mach numbers")
+    if len(have) != len(_FLUTTER):
+        raise ModelFileError(name, f"variables {have} are present but not {[k for k in _FLUTTER if k not in have]}: "
+                                   "give all three or none")
+    h, pk, ss = (_vector(name, k, v) for k, v in found.items() if v is not None)
+    if not h.size == pk.size == ss.size or h.size == 0:
+        raise ModelFileError(name, f"{h.size} flutter altitudes but {pk.size} p-k and {ss.size} state-space flutter "
+                                   "Mach numbers")
     if not np.all(np.isfinite(h)) or np.any(np.diff(h) <= 0):
-        raise ModelFileError(name, f"'pk_flutter_altitude' must be finite and strictly increasing, got {h.tolist()}")
-    if np.any(~np.isnan(mf) & ~(np.isfinite(mf) & (mf > 0))):
-        raise ModelFileError(name, f"'pk_flutter_mach' must hold finite numbers > 0 or NaN (none), got {mf.tolist()}")
-    return {float(a): None if math.isnan(v) else float(v) for a, v in zip(h.tolist(), mf.tolist(), strict=True)}
+        raise ModelFileError(name, f"'flutter_altitude' must be finite and strictly increasing, got {h.tolist()}")
+    for key, mf in (("pk_flutter_mach", pk), ("ss_flutter_mach", ss)):
+        if np.any(~np.isnan(mf) & ~(np.isfinite(mf) & (mf > 0))):
+            raise ModelFileError(name, f"{key!r} must hold finite numbers > 0 or NaN (none), got {mf.tolist()}")
+
+    def mach(v: float) -> float | None:
+        return None if math.isnan(v) else v
+
+    return {float(a): FlutterPoint(mach(u), mach(v)) for a, u, v in zip(h.tolist(), pk.tolist(), ss.tolist(),
+                                                                       strict=True)}
 
 
 # ------------------------------------------------------------------------------------- writing
 def _variables(model_set: ModelSet, axis: str, matlab: bool, stations: Mapping[str, float] | None = None,
                mode_names: Sequence[str] = (), point_mode_names: Sequence[Sequence[str]] = (),
-               pk_flutter: Mapping[float, float | None] | None = None) -> dict[str, MatOutput]:
+               flutter: Mapping[float, FlutterPoint] | None = None) -> dict[str, MatOutput]:
     m0 = model_set[0]
     out: dict[str, MatOutput] = {}
     keys = ("A", "B", "C", "D", "E") if m0.n_disturbances else ("A", "B", "C", "D")
@@ -692,12 +715,14 @@ def _variables(model_set: ModelSet, axis: str, matlab: bool, stations: Mapping[s
         if len(point_mode_names) != len(model_set) or len({len(r) for r in point_mode_names}) != 1:
             raise ValueError(f"point_mode_names should have one row of m names per model ({len(model_set)} rows)")
         out["point_mode_names"] = [n for row in point_mode_names for n in row]
-    if pk_flutter:
-        h = np.array(sorted(pk_flutter), dtype=np.float64)
-        mf = np.array([np.nan if pk_flutter[a] is None else pk_flutter[a] for a in sorted(pk_flutter)],
-                      dtype=np.float64)
-        out["pk_flutter_altitude"] = h.reshape(1, -1) if matlab else h
-        out["pk_flutter_mach"] = mf.reshape(1, -1) if matlab else mf
+    if flutter:
+        alts = sorted(flutter)
+        columns: dict[str, list[float | None]] = {
+            "flutter_altitude": [float(a) for a in alts], "pk_flutter_mach": [flutter[a].pk_mach for a in alts],
+            "ss_flutter_mach": [flutter[a].state_space_mach for a in alts]}
+        for col_name, col_values in columns.items():
+            col = np.array([np.nan if v is None else v for v in col_values], dtype=np.float64)
+            out[col_name] = col.reshape(1, -1) if matlab else col
     return out
 
 
@@ -717,7 +742,7 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
                    stack_axis: Literal["first", "last"] | None = None,
                    mat_version: Literal["5", "7.3"] = "5", stations: Mapping[str, float] | None = None,
                    mode_names: Sequence[str] = (), point_mode_names: Sequence[Sequence[str]] = (),
-                   pk_flutter: Mapping[float, float | None] | None = None) -> None:
+                   flutter: Mapping[float, FlutterPoint] | None = None) -> None:
     """Write a model set as ``.npz`` or MATLAB ``.mat`` (chosen by the suffix), atomically.
 
     Parameters
@@ -743,9 +768,9 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
     point_mode_names : sequence of sequence of str, keyword-only
         The names of every model's modes (one row per model, flat order, each in its own
         modal-form order), written as ``point_mode_names`` (:func:`load_point_mode_names`).
-    pk_flutter : mapping of float to float or None, keyword-only
-        Altitude (m) -> the p-k flutter Mach number there (``None``: none found), written as
-        ``pk_flutter_altitude`` and ``pk_flutter_mach`` (:func:`load_pk_flutter`).
+    flutter : mapping of float to FlutterPoint, keyword-only
+        Altitude (m) -> the flutter onsets there, written as ``flutter_altitude``,
+        ``pk_flutter_mach`` and ``ss_flutter_mach`` (:func:`load_flutter_points`).
 
     Notes
     -----
@@ -773,7 +798,7 @@ def save_model_set(model_set: ModelSet, path: str | os.PathLike[str], *,
     if mat_version not in ("5", "7.3"):
         raise ValueError(f"mat_version={mat_version!r}; expected '5' or '7.3'")
     variables = _variables(model_set, axis, matlab=suffix == ".mat", stations=stations, mode_names=mode_names,
-                           point_mode_names=point_mode_names, pk_flutter=pk_flutter)
+                           point_mode_names=point_mode_names, flutter=flutter)
     try:
         with atomic_output(name) as tmp:
             if suffix == ".npz":

@@ -5,8 +5,8 @@
   (engines, stores) on the wing;
 * :func:`generate_model_set` / :func:`assemble` - strip-theory aeroelastic LTI models of a clamped
   bending-torsion beam wing on a rigid aircraft (short period), one per Mach number;
-* :func:`flutter_analysis` - p-k flutter solution with Theodorsen's function (per altitude of an
-  envelope: :func:`pk_flutter_by_altitude`);
+* :func:`flutter_analysis` - p-k flutter solution with Theodorsen's function (with the state-space
+  onset, per altitude of an envelope: :func:`flutter_by_altitude`);
   :func:`state_space_flutter` - the onset in the generated models (to check them against p-k);
 * :func:`mode_names` / :func:`point_mode_names` - physical names of a generated model's modes
   ("torsion 1", "lag 3 of ..."), of one model or of every model of a set;
@@ -19,7 +19,7 @@
 from .analysis import TrackedModes, track_modes
 from .beam import BeamModel, build_beam
 from .config import AircraftConfig, Distribution, FlapConfig, LumpedMass, WingConfig, list_presets, load_wing
-from .flutter import FlutterResult, StateSpaceOnset, flutter_analysis, pk_flutter_by_altitude, state_space_flutter
+from .flutter import FlutterResult, StateSpaceOnset, flutter_analysis, flutter_by_altitude, state_space_flutter
 from .generator import WingAssembly, assemble, build_model, generate_model_set, station_positions
 from .naming import mode_names, point_mode_names
 
@@ -38,11 +38,11 @@ __all__ = [
     "build_beam",
     "build_model",
     "flutter_analysis",
+    "flutter_by_altitude",
     "generate_model_set",
     "list_presets",
     "load_wing",
     "mode_names",
-    "pk_flutter_by_altitude",
     "point_mode_names",
     "state_space_flutter",
     "station_positions",

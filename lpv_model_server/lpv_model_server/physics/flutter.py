@@ -32,11 +32,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..distributed import IN_PROCESS, Executor
 from ..errors import ConvergenceError, InvalidValueError
+from ..io.modelset_files import FlutterPoint
 from .aero import lift_slope, theodorsen
 from .config import WingConfig
 from .generator import WingAssembly, _matrices, assemble
 
-__all__ = ["FlutterResult", "StateSpaceOnset", "flutter_analysis", "pk_flutter_by_altitude", "state_space_flutter"]
+__all__ = ["FlutterResult", "StateSpaceOnset", "flutter_analysis", "flutter_by_altitude", "state_space_flutter"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -349,13 +350,17 @@ def state_space_flutter(cfg: WingConfig | WingAssembly, *, density: float | None
     return StateSpaceOnset(mach=None, speed=None, frequency=None, density=rho, speed_of_sound=sos)
 
 
-def _pk_flutter_mach(cfg: WingConfig) -> float | None:
-    """The p-k flutter Mach number of ``cfg`` (one call of :func:`pk_flutter_by_altitude`)."""
-    return flutter_analysis(cfg).flutter_mach
+def _flutter_point(cfg: WingConfig) -> FlutterPoint:
+    """The p-k and state-space flutter Mach numbers of ``cfg`` (one call of :func:`flutter_by_altitude`)."""
+    try:  # the scan from the set's lowest Mach number, below which nothing is drawn
+        onset = state_space_flutter(cfg, start=float(min(cfg.mach)))
+    except InvalidValueError:  # already unstable there: the onset is below the set; scan from the default
+        onset = state_space_flutter(cfg)
+    return FlutterPoint(flutter_analysis(cfg).flutter_mach, onset.mach)
 
 
-def pk_flutter_by_altitude(cfg: WingConfig, *, executor: Executor = IN_PROCESS) -> dict[float, float | None]:
-    """The p-k flutter Mach number (:func:`flutter_analysis`) at every altitude of a wing's envelope.
+def flutter_by_altitude(cfg: WingConfig, *, executor: Executor = IN_PROCESS) -> dict[float, FlutterPoint]:
+    """The flutter onset at every altitude of a wing's envelope, by the p-k solver and from the eigenvalues.
 
     Parameters
     ----------
@@ -367,9 +372,10 @@ def pk_flutter_by_altitude(cfg: WingConfig, *, executor: Executor = IN_PROCESS) 
 
     Returns
     -------
-    dict of float to float or None
-        Altitude (m) -> flutter Mach number (``None``: no flutter in the solver's speed range).
+    dict of float to FlutterPoint
+        Altitude (m) -> ``(pk_mach, state_space_mach)``: :func:`flutter_analysis`'s flutter Mach
+        number and :func:`state_space_flutter`'s onset (``None``: none in the range).
     """
     alts = [float(h) for h in (cfg.altitudes or (cfg.altitude,))]
     cfgs = [cfg.with_changes(altitude=h, altitudes=()) for h in alts]
-    return dict(zip(alts, executor.map(_pk_flutter_mach, {"cfg": cfgs}, stage="p-k flutter"), strict=True))
+    return dict(zip(alts, executor.map(_flutter_point, {"cfg": cfgs}, stage="flutter per altitude"), strict=True))

@@ -14,6 +14,7 @@ from matplotlib.colors import LogNorm, TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from ..io.modelset_files import FlutterPoint
 from ..pipeline import BuildResult
 from ._common import FloatArray, new_figure
 
@@ -39,16 +40,18 @@ def unstable_mode_names(result: BuildResult) -> list[str]:
     return [result.mode_names[int(j)] for j in np.flatnonzero((eig.real > 0).any(axis=0))]
 
 
-def fig_flutter_boundary(result: BuildResult, pk_flutter: Mapping[float, float | None] | None = None) -> Figure:
+def fig_flutter_boundary(result: BuildResult, flutter: Mapping[float, FlutterPoint] | None = None) -> Figure:
     """The least damping ratio over the first two axes, its zero contour (the flutter boundary) drawn.
 
     Parameters
     ----------
     result : BuildResult
-    pk_flutter : mapping of float to float or None, optional
-        Altitude (m) -> the p-k solver's flutter Mach number there (``None``: none found), as
-        :func:`~lpv_model_server.io.load_pk_flutter` reads it from the model-set file.  On a Mach x
-        altitude grid it is drawn as the second boundary, the p-k flutter Mach per altitude.
+    flutter : mapping of float to FlutterPoint, optional
+        Altitude (m) -> the flutter onsets there, as :func:`~lpv_model_server.io.load_flutter_points`
+        reads them from the model-set file.  On a Mach x altitude grid they are drawn too: the p-k
+        solver's flutter Mach per altitude (the second boundary) and the state-space models' onset
+        from their eigenvalues, refined between the grid points (which the contour, linear in the
+        damping ratio between them, only approximates where the grid is coarse).
     """
     g = result.models.grid
     x, y = g.values[0], g.values[1]
@@ -61,16 +64,20 @@ def fig_flutter_boundary(result: BuildResult, pk_flutter: Mapping[float, float |
     fig.colorbar(mesh, ax=ax, label="least aeroelastic damping ratio ζ")
     handles: list[Line2D] = []
     if z.min() < 0 < z.max() and x.size > 1 and y.size > 1:
-        cs = ax.contour(x, y, z.T, levels=[0.0], colors="k", linewidths=2.0)
-        ax.clabel(cs, fmt={0.0: "ζ = 0 (flutter)"}, fontsize=8)
-        # a contour set has no legend entry of its own: a proxy line says what it is
-        handles.append(Line2D([], [], color="k", lw=2.0, label="state-space models, ζ = 0: "
+        ax.contour(x, y, z.T, levels=[0.0], colors="k", linewidths=2.0)
+        # a contour set has no legend entry of its own: a proxy line says what it is (an inline label
+        # would cut the line where it is placed)
+        handles.append(Line2D([], [], color="k", lw=2.0, label="state-space models on the grid, ζ = 0: "
                               + ", ".join(unstable_mode_names(result))))
-    if pk_flutter and g.names[:2] == ("mach", "altitude"):
-        found = sorted((h, mf) for h, mf in pk_flutter.items() if mf is not None)
-        (pk_line,) = ax.plot([mf for _h, mf in found], [h for h, _mf in found], "o--", color="tab:green", lw=2.0, ms=6,
+    if flutter and g.names[:2] == ("mach", "altitude"):
+        alts = sorted(flutter)
+        ss = [(h, m) for h in alts if (m := flutter[h].state_space_mach) is not None]
+        pk = [(h, m) for h in alts if (m := flutter[h].pk_mach) is not None]
+        (ss_line,) = ax.plot([m for _h, m in ss], [h for h, _m in ss], "x", color="k", ms=8, mew=2,
+                             label="state-space models: onset from the eigenvalues")
+        (pk_line,) = ax.plot([m for _h, m in pk], [h for h, _m in pk], "o--", color="tab:green", lw=2.0, ms=6,
                              label="p-k solver (Theodorsen): flutter Mach per altitude")
-        handles.append(pk_line)
+        handles += [ss_line, pk_line]
     xx, yy = np.meshgrid(x, y, indexing="ij")
     ax.plot(xx.ravel(), yy.ravel(), ".", color="0.3", ms=3)
     if handles:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..io.modelset_files import FlutterPoint
 from ..norms import Metric
 from ..pipeline import BuildResult, summary
 from . import envelope as E
@@ -49,7 +50,7 @@ def _dropped_examples(result: BuildResult, count: int = 2) -> list[int]:
     return sorted(worst)
 
 
-def _plan_envelope(result: BuildResult, out: Path, pk_flutter: Mapping[float, float | None]) -> list[_Item]:
+def _plan_envelope(result: BuildResult, out: Path, flutter: Mapping[float, FlutterPoint]) -> list[_Item]:
     """The figures of a build on several axes: flutter boundary, retained sub-grid, error map, modal costs."""
     red, cm = result.reduction, result.cmca
     g = result.models.grid
@@ -66,9 +67,10 @@ def _plan_envelope(result: BuildResult, out: Path, pk_flutter: Mapping[float, fl
         _Item("env01_flutter_boundary.png",
               f"Least damping ratio of the aligned aeroelastic modes over {axes}; the black line is its zero contour, "
               "the flutter boundary of the state-space models (right of it a mode is unstable)"
-              + (", the green line the p-k solver's flutter Mach at each altitude (stored in the model-set file by "
-                 "lpv-grid generate)" if pk_flutter else "") + ".",
-              lambda: E.fig_flutter_boundary(result, pk_flutter), []),
+              + ("; the crosses are the onset from the models' eigenvalues refined between the grid points, the "
+                 "green line the p-k solver's flutter Mach at each altitude (both computed by lpv-grid generate "
+                 "and stored in the model-set file)" if flutter else "") + ".",
+              lambda: E.fig_flutter_boundary(result, flutter), []),
         _Item("env02_retained_subgrid.png",
               f"The retained tensor sub-grid ({' x '.join(str(len(r)) for r in red.retained_axes)} = "
               f"{len(red.retained)} of {len(result.models)} points) over the full grid.",
@@ -85,9 +87,9 @@ def _plan_envelope(result: BuildResult, out: Path, pk_flutter: Mapping[float, fl
 
 
 def _plan(result: BuildResult, out: Path, deltas: Sequence[float] | None, norms: Sequence[Metric],
-          pk_flutter: Mapping[float, float | None]) -> list[_Item]:
+          flutter: Mapping[float, FlutterPoint]) -> list[_Item]:
     if result.models.grid.ndim > 1:
-        return _plan_envelope(result, out, pk_flutter)
+        return _plan_envelope(result, out, flutter)
     al, red, cm = result.alignment, result.reduction, result.cmca
     par = result.models.parameter
     pname = "Mach" if result.models.parameter_name.lower() == "mach" else result.models.parameter_name
@@ -287,7 +289,7 @@ Indices (grid points, aligned modes) are 0-based.</p>
 def write_report(result: BuildResult, out_dir: str | Path, *, sweep_deltas: Sequence[float] | None = None,
                  progress: Progress | None = None,
                  sweep_norms: Sequence[Metric] | None = None,
-                 pk_flutter: Mapping[float, float | None] | None = None) -> list[Path]:
+                 flutter: Mapping[float, FlutterPoint] | None = None) -> list[Path]:
     """Write the report of a build: PNG figures, CSV tables and ``index.html``.
 
     Parameters
@@ -306,9 +308,10 @@ def write_report(result: BuildResult, out_dir: str | Path, *, sweep_deltas: Sequ
         ``HINF_SWEEP_MAX_MODES`` aeroelastic modes, else only ``"h2"``: each
         sigma-Hinf error is a Hamiltonian iteration on the difference system,
         and a sweep needs hundreds of them (minutes on a 20-mode set).
-    pk_flutter : mapping of float to float or None, optional, keyword-only
-        Altitude (m) -> the p-k flutter Mach number (:func:`~lpv_model_server.io.load_pk_flutter`):
-        the envelope report's flutter boundary then shows it next to the state-space models' one.
+    flutter : mapping of float to FlutterPoint, optional, keyword-only
+        Altitude (m) -> the flutter onsets (:func:`~lpv_model_server.io.load_flutter_points`): the
+        envelope report's flutter boundary then shows the p-k solver's next to the state-space
+        models' one.
 
     Returns
     -------
@@ -319,7 +322,7 @@ def write_report(result: BuildResult, out_dir: str | Path, *, sweep_deltas: Sequ
     out.mkdir(parents=True, exist_ok=True)
     default: tuple[Metric, ...] = ("h2", "hinf") if result.alignment.n_modes <= HINF_SWEEP_MAX_MODES else ("h2",)
     norms = default if sweep_norms is None else tuple(sweep_norms)
-    items = _plan(result, out, sweep_deltas, norms, pk_flutter or {})
+    items = _plan(result, out, sweep_deltas, norms, flutter or {})
     pngs: list[Path] = []
     for k, it in enumerate(items, start=1):
         fig = it.build()
