@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from lpv_model_server.errors import ModelFileError
-from lpv_model_server.io import load_mode_names, load_model_set, save_model_set
+from lpv_model_server.io import (
+    FlutterPoint,
+    load_flutter_points,
+    load_mode_names,
+    load_model_set,
+    load_point_mode_names,
+    save_model_set,
+)
 from lpv_model_server.io.npz_container import write_npz
 from lpv_model_server.modal import modal_form
 
@@ -67,3 +74,74 @@ def test_writer_refuses_repeated_names(tmp_path: Path, make_set: Any) -> None:
     with pytest.raises(ValueError, match="distinct"):
         save_model_set(make_set(), path, mode_names=["a", "a"])
     assert not path.exists()
+
+
+def _point_names(ms: Any) -> list[list[str]]:
+    """Per-point names: the first point's, rotated by the point number (each point has its own order)."""
+    base = _names(ms)
+    return [base[i % len(base):] + base[:i % len(base)] for i in range(len(ms))]
+
+
+@pytest.mark.parametrize(("name", "kw"), FORMATS, ids=IDS)
+def test_point_names_and_flutter_points_round_trip(tmp_path: Path, make_set: Any, name: str,
+                                                   kw: dict[str, str]) -> None:
+    ms = make_set()
+    rows = _point_names(ms)
+    flutter = {9000.0: FlutterPoint(0.71, 0.705), 11000.0: FlutterPoint(None, 0.77), 13000.0: FlutterPoint(0.84, None)}
+    path = tmp_path / name
+    save_model_set(ms, path, mode_names=rows[0], point_mode_names=rows, flutter=flutter, **kw)
+    assert load_point_mode_names(path) == tuple(tuple(r) for r in rows)
+    assert load_flutter_points(path) == flutter
+    # without them: no rows, or the first point's only; no flutter points
+    plain, first = tmp_path / f"plain{path.suffix}", tmp_path / f"first{path.suffix}"
+    save_model_set(ms, plain, **kw)
+    save_model_set(ms, first, mode_names=rows[0], **kw)
+    assert load_point_mode_names(plain) == () and load_flutter_points(plain) == {}
+    assert load_point_mode_names(first) == (tuple(rows[0]),)
+
+
+def _rewrite(tmp_path: Path, ms: Any, **arrays: Any) -> Path:
+    base = tmp_path / "base.npz"
+    save_model_set(ms, base)
+    with np.load(base) as z:
+        content = {k: z[k] for k in z.files}
+    content.update(arrays)
+    path = tmp_path / "bad.npz"
+    with open(path, "wb") as fh:
+        write_npz(fh, content)
+    return path
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda rows: rows[:-1], r"holds \d+ names but the file has 5 models of \d+ aeroelastic modes"),
+    (lambda rows: [[rows[0][0]] * len(rows[0]), *rows[1:]], r"point_mode_names \(model 0\).*repeated"),
+    (lambda rows: [rows[1], *rows[1:]], "differ from its 'mode_names'"),
+])
+def test_bad_point_names_name_the_problem(tmp_path: Path, make_set: Any, change: Any, message: str) -> None:
+    ms = make_set()
+    rows = _point_names(ms)
+    flat = np.array([n for row in change(rows) for n in row], dtype=np.str_)
+    path = _rewrite(tmp_path, ms, mode_names=np.array(rows[0], dtype=np.str_), point_mode_names=flat)
+    with pytest.raises(ModelFileError, match=message) as info:
+        load_point_mode_names(path)
+    assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize(("arrays", "message"), [
+    ({"flutter_altitude": [9000.0], "pk_flutter_mach": [0.7]}, r"\['flutter_altitude', 'pk_flutter_mach'\] are "
+                                                              r"present but not \['ss_flutter_mach'\]"),
+    ({"flutter_altitude": [9000.0, 10000.0], "pk_flutter_mach": [0.7], "ss_flutter_mach": [0.7]},
+     "2 flutter altitudes but 1 p-k and 1 state-space"),
+    ({"flutter_altitude": [10000.0, 9000.0], "pk_flutter_mach": [0.7, 0.7], "ss_flutter_mach": [0.7, 0.7]},
+     "strictly increasing"),
+    ({"flutter_altitude": [9000.0], "pk_flutter_mach": [-0.7], "ss_flutter_mach": [0.7]},
+     "'pk_flutter_mach' must hold finite numbers > 0 or NaN"),
+    ({"flutter_altitude": [9000.0], "pk_flutter_mach": [0.7], "ss_flutter_mach": [np.inf]},
+     "'ss_flutter_mach' must hold finite numbers > 0 or NaN"),
+])
+def test_bad_flutter_points_name_the_problem(tmp_path: Path, make_set: Any, arrays: dict[str, Any],
+                                             message: str) -> None:
+    path = _rewrite(tmp_path, make_set(), **{k: np.array(v, dtype=float) for k, v in arrays.items()})
+    with pytest.raises(ModelFileError, match=message) as info:
+        load_flutter_points(path)
+    assert str(path) in str(info.value)
