@@ -62,7 +62,7 @@ NAMES = ("bending 1", "torsion 1", "bending 2", "torsion 2", "lag 1 of torsion 1
 
 
 def test_given_names_follow_the_aligned_modes_through_a_crossing(crossing) -> None:
-    ms, ref, rows = crossing
+    ms, _ref, rows = crossing
     res = build_grid(ms, delta=0.5, n_modes=3, mode_names=rows)
     s = summary(res)
     assert s["mode_names"] == list(NAMES) and s["mode_name_warnings"] == []

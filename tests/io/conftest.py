@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from lpv_model_server import LpvGrid, ModeDescriptor, ModelSet
+from lpv_model_server.io import save_model_set
+from lpv_model_server.io.npz_container import write_npz
 
 MakeSet = Callable[..., ModelSet]
 
@@ -35,6 +39,23 @@ def make_set(rng: np.random.Generator) -> MakeSet:
     def make(**kw: object) -> ModelSet:
         return random_model_set(rng, **kw)  # type: ignore[arg-type]
     return make
+
+
+@pytest.fixture
+def npz_with(tmp_path: Path) -> Callable[..., Path]:
+    """``npz_with(model_set, **extra)``: a model-set .npz (written by the library) with variables added or
+    replaced, for the readers' checks of bad files."""
+    def write(model_set: ModelSet, **extra: Any) -> Path:
+        path = tmp_path / "base.npz"
+        save_model_set(model_set, path)
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays.update(extra)
+        out = tmp_path / "bad.npz"
+        with open(out, "wb") as fh:
+            write_npz(fh, arrays)
+        return out
+    return write
 
 
 @pytest.fixture

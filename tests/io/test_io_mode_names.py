@@ -100,28 +100,16 @@ def test_point_names_and_flutter_points_round_trip(tmp_path: Path, make_set: Any
     assert load_point_mode_names(first) == (tuple(rows[0]),)
 
 
-def _rewrite(tmp_path: Path, ms: Any, **arrays: Any) -> Path:
-    base = tmp_path / "base.npz"
-    save_model_set(ms, base)
-    with np.load(base) as z:
-        content = {k: z[k] for k in z.files}
-    content.update(arrays)
-    path = tmp_path / "bad.npz"
-    with open(path, "wb") as fh:
-        write_npz(fh, content)
-    return path
-
-
 @pytest.mark.parametrize(("change", "message"), [
     (lambda rows: rows[:-1], r"holds \d+ names but the file has 5 models of \d+ aeroelastic modes"),
     (lambda rows: [[rows[0][0]] * len(rows[0]), *rows[1:]], r"point_mode_names \(model 0\).*repeated"),
     (lambda rows: [rows[1], *rows[1:]], "differ from its 'mode_names'"),
 ])
-def test_bad_point_names_name_the_problem(tmp_path: Path, make_set: Any, change: Any, message: str) -> None:
+def test_bad_point_names_name_the_problem(npz_with: Any, make_set: Any, change: Any, message: str) -> None:
     ms = make_set()
     rows = _point_names(ms)
     flat = np.array([n for row in change(rows) for n in row], dtype=np.str_)
-    path = _rewrite(tmp_path, ms, mode_names=np.array(rows[0], dtype=np.str_), point_mode_names=flat)
+    path = npz_with(ms, mode_names=np.array(rows[0], dtype=np.str_), point_mode_names=flat)
     with pytest.raises(ModelFileError, match=message) as info:
         load_point_mode_names(path)
     assert str(path) in str(info.value)
@@ -139,9 +127,9 @@ def test_bad_point_names_name_the_problem(tmp_path: Path, make_set: Any, change:
     ({"flutter_altitude": [9000.0], "pk_flutter_mach": [0.7], "ss_flutter_mach": [np.inf]},
      "'ss_flutter_mach' must hold finite numbers > 0 or NaN"),
 ])
-def test_bad_flutter_points_name_the_problem(tmp_path: Path, make_set: Any, arrays: dict[str, Any],
+def test_bad_flutter_points_name_the_problem(npz_with: Any, make_set: Any, arrays: dict[str, Any],
                                              message: str) -> None:
-    path = _rewrite(tmp_path, make_set(), **{k: np.array(v, dtype=float) for k, v in arrays.items()})
+    path = npz_with(make_set(), **{k: np.array(v, dtype=float) for k, v in arrays.items()})
     with pytest.raises(ModelFileError, match=message) as info:
         load_flutter_points(path)
     assert str(path) in str(info.value)

@@ -11,7 +11,6 @@ import scipy.io
 
 from lpv_model_server.errors import ModelFileError
 from lpv_model_server.io import load_model_set, load_stations, save_model_set
-from lpv_model_server.io.npz_container import write_npz
 
 FORMATS = [("m.npz", {}), ("m.mat", {}), ("m.mat", {"mat_version": "7.3"})]
 IDS = ["npz", "mat5", "mat73"]
@@ -34,19 +33,6 @@ def test_absent_means_none(tmp_path: Path, make_set: Any, name: str, kw: dict[st
     assert load_stations(path) == {}
 
 
-def _npz_with(tmp_path: Path, make_set: Any, **extra: Any) -> Path:
-    """A model-set .npz (written by the library) with extra variables added."""
-    path = tmp_path / "base.npz"
-    save_model_set(make_set(), path)
-    with np.load(path) as z:
-        arrays = {k: z[k] for k in z.files}
-    arrays.update(extra)
-    out = tmp_path / "bad.npz"
-    with open(out, "wb") as fh:
-        write_npz(fh, arrays)
-    return out
-
-
 @pytest.mark.parametrize(("extra", "message"), [
     ({"station_names": np.array(["a", "b"])}, "'station_names' is present but 'station_positions' is not"),
     ({"station_positions": np.array([1.0])}, "'station_positions' is present but 'station_names' is not"),
@@ -58,8 +44,8 @@ def _npz_with(tmp_path: Path, make_set: Any, **extra: Any) -> Path:
     ({"station_names": np.array(["a", "b"]), "station_positions": np.array(["1", "2"])}, "should be a numeric"),
     ({"station_names": np.array([1.0, 2.0]), "station_positions": np.array([1.0, 2.0])}, "should be text"),
 ])
-def test_bad_stations_name_the_problem(tmp_path: Path, make_set: Any, extra: dict[str, Any], message: str) -> None:
-    path = _npz_with(tmp_path, make_set, **extra)
+def test_bad_stations_name_the_problem(npz_with: Any, make_set: Any, extra: dict[str, Any], message: str) -> None:
+    path = npz_with(make_set(), **extra)
     with pytest.raises(ModelFileError, match=message) as info:
         load_stations(path)
     assert str(path) in str(info.value)
