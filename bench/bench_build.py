@@ -5,8 +5,9 @@ scripts/demo.sh: ``lpv-grid generate --preset gtm-like`` then ``lpv-grid build -
 --criterion optimal --modes 6 --json ...``, measured two ways in the same run:
 
 * in-process (named baseline): the library calls the two CLI verbs make, in the same order
-  (``load_wing``, ``assemble``, ``generate_model_set``, ``mode_names``, ``save_model_set``;
-  ``load_model_set``, ``model_set_hash``, ``build_grid``, ``save_grid``, ``summary`` +
+  (``load_wing``, ``assemble``, ``generate_model_set``, ``point_mode_names``, ``save_model_set``;
+  ``load_model_set``, ``load_point_mode_names``, ``model_set_hash``, ``build_grid``, ``save_grid``,
+  ``summary`` +
   ``write_json``);
 * end to end: the two ``lpv-grid`` commands as subprocesses (interpreter start-up and imports
   included).
@@ -66,10 +67,17 @@ from lpv_model_server.alignment import AlignmentResult, align_modes
 from lpv_model_server.cli.common import write_json
 from lpv_model_server.errors import LpvError
 from lpv_model_server.gridding import Criterion, GridReduction, agssd
-from lpv_model_server.io import load_model_set, model_set_hash, save_grid, save_model_set
+from lpv_model_server.io import load_model_set, load_point_mode_names, model_set_hash, save_grid, save_model_set
 from lpv_model_server.modal import ModalModel, modal_form_set
 from lpv_model_server.model import ModelSet
-from lpv_model_server.physics import WingConfig, assemble, generate_model_set, load_wing, mode_names, station_positions
+from lpv_model_server.physics import (
+    WingConfig,
+    assemble,
+    generate_model_set,
+    load_wing,
+    point_mode_names,
+    station_positions,
+)
 from lpv_model_server.pipeline import BuildResult, build_grid, summary
 from lpv_model_server.reduction import CmcaResult, cmca
 
@@ -96,11 +104,12 @@ def demo_in_process(folder: Path) -> dict[str, float]:
     cfg = load_wing(PRESET)
     asm = assemble(cfg)
     ms = generate_model_set(asm)
-    save_model_set(ms, models, stations=station_positions(cfg), mode_names=mode_names(asm, ms[0]))
+    names = point_mode_names(asm, ms.models)
+    save_model_set(ms, models, stations=station_positions(cfg), mode_names=names[0], point_mode_names=names)
     t1 = time.perf_counter()
     ms2 = load_model_set(models)
     result = build_grid(ms2, norm="h2", delta=DELTA, criterion="optimal", n_modes=N_MODES,
-                        source_hash=model_set_hash(ms2))
+                        source_hash=model_set_hash(ms2), mode_names=load_point_mode_names(models))
     gid = save_grid(result.grid, grid)
     write_json(js, summary(result, grid_id=gid))
     t2 = time.perf_counter()
@@ -175,9 +184,9 @@ def _generation_steps(cfg: WingConfig, folder: Path) -> tuple[ModelSet, dict[str
     """``lpv-grid generate`` in its parts; times in s."""
     asm, t_asm = _timed(lambda: assemble(cfg))
     ms, t_models = _timed(lambda: generate_model_set(asm))
-    names, t_names = _timed(lambda: mode_names(asm, ms[0]))
+    names, t_names = _timed(lambda: point_mode_names(asm, ms.models))
     _, t_save = _timed(lambda: save_model_set(ms, folder / "models.npz", stations=station_positions(cfg),
-                                              mode_names=names))
+                                              mode_names=names[0], point_mode_names=names))
     return ms, {"assembly (beam, lag fit)": t_asm, "models": t_models, "mode names": t_names, "file": t_save}
 
 
