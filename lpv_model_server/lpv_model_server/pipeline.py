@@ -14,7 +14,7 @@ import numpy as np
 
 from ._blas import single_blas_thread
 from ._version import __version__
-from .alignment import AlignmentResult, Strategy, align_modes, with_mode_names
+from .alignment import AlignmentResult, RealModes, Strategy, align_modes, with_mode_names
 from .distributed import CONNECT_TIMEOUT_S, open_executor
 from .errors import AlignmentError, InvalidValueError
 from .gridding import Criterion, GridReduction, agssd
@@ -71,7 +71,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
                strategy: Strategy = "assignment", variant: Variant = "sigma",
                source_hash: str | None = None, progress: Progress = _noop,
                allow_inconsistent: bool = False, scheduler: str | None = None, workers: int | None = None,
-               connect_timeout: float = CONNECT_TIMEOUT_S, mode_names: Sequence[Sequence[str]] = ()) -> BuildResult:
+               connect_timeout: float = CONNECT_TIMEOUT_S, real_modes: RealModes = "auto",
+               mode_names: Sequence[Sequence[str]] = ()) -> BuildResult:
     """Run the whole offline pipeline on a model set.
 
     Parameters
@@ -106,6 +107,9 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         raises) and :mod:`.distributed`; the result is the same either way.
     connect_timeout : float, keyword-only
         With ``scheduler``: seconds to wait for it to answer and for a first worker.
+    real_modes : {"auto", "distance", "order"}, keyword-only
+        How alignment matches the real (1x1) modes (:mod:`.alignment`): on a 1-D grid ``"auto"``
+        is the paper's eq. (12), on a grid with faces the order of the real eigenvalues.
     mode_names : sequence of sequence of str, keyword-only
         Names of the aeroelastic modes in each point's own modal-form order: one row per grid
         point (flat order; their character is then checked along the grid), one row for the first
@@ -126,7 +130,7 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
     with open_executor(scheduler=scheduler, workers=workers, progress=progress, timeout=connect_timeout) as ex:
         modal = modal_form_set(models, executor=ex)
         aligned = with_mode_names(align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid,
-                                              executor=ex), mode_names)
+                                              executor=ex, real_modes=real_modes), mode_names)
         if aligned.inconsistent_faces and not allow_inconsistent:
             raise AlignmentError(f"{len(aligned.inconsistent_faces)} elementary face(s) of the grid are inconsistent "
                                  "(the mode matchings around them do not compose to the identity): "
@@ -154,6 +158,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         "sigma": float(aligned.sigma),
         "sigma_auto": bool(aligned.sigma_auto),
         "strategy": strategy,
+        # 1-D grid files built by the paper's rule keep their bytes (and grid_id) of before this key.
+        **({"real_modes": aligned.real_modes} if nd or aligned.real_modes != "distance" else {}),
         "cmca_variant": variant,
         "cmca_n_modes": n_modes,
         "cmca_energy": energy,
@@ -202,6 +208,7 @@ def summary(result: BuildResult, *, grid_id: str | None = None) -> dict[str, Any
         "retained_points_values": [list(grid.point(i)) for i in red.retained],
         "aligned_eigenvalues": pairs.tolist(),
         "alignment_parents": [int(v) for v in (al.parents if al.parents is not None else [])],
+        "real_modes": al.real_modes,
         "inconsistent_faces": [dict(f) for f in al.inconsistent_faces],
         "max_interpolation_error": {"value": float(red.max_error),
                                     "point": None if red.max_error_point < 0 else {
