@@ -155,7 +155,7 @@ def test_both_flutter_boundaries_are_drawn_and_agree_at_every_altitude(envelope:
     cfg = load_wing("gtm-like-envelope")
     top = cfg.with_changes(altitude=alts[-1], altitudes=())
     assert points[alts[-1]] == (flutter_analysis(top).flutter_mach, state_space_flutter(top, start=0.5).mach)
-    res = build_grid(ms, delta=5.0, energy=0.9, allow_inconsistent=True, mode_names=load_point_mode_names(envelope))
+    res = build_grid(ms, delta=5.0, energy=0.9, mode_names=load_point_mode_names(envelope))
     ax = fig_flutter_boundary(res, points).axes[0]
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
     assert len(texts) == 3 and texts[0].startswith("state-space models on the grid, ζ = 0: ")
