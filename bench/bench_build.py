@@ -63,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from lpv_model_server.alignment import AlignmentResult, align_modes
+from lpv_model_server.alignment import AlignmentResult, align_modes, with_mode_names
 from lpv_model_server.cli.common import write_json
 from lpv_model_server.errors import LpvError
 from lpv_model_server.gridding import Criterion, GridReduction, agssd
@@ -281,7 +281,7 @@ def build_steps(ms: ModelSet, folder: Path, cap: float, pred: dict[str, Predicto
     modal: tuple[ModalModel, ...] | None = run("modal form", lambda: modal_form_set(ms))
     if modal is None:
         return {s: times.get(s) for s in STEPS}, capped, 0
-    aligned: AlignmentResult | None = run("alignment", lambda: align_modes(modal, metric="h2"))
+    aligned: AlignmentResult | None = run("alignment", lambda: with_mode_names(align_modes(modal, metric="h2")))
     if aligned is None:
         return {s: times.get(s) for s in STEPS}, capped, 0
     red: GridReduction | None = run("grid reduction", lambda: agssd(aligned, delta=DELTA, metric="h2",

@@ -19,6 +19,7 @@ from .distributed import CONNECT_TIMEOUT_S, open_executor
 from .errors import AlignmentError, InvalidValueError
 from .gridding import Criterion, GridReduction, agssd
 from .modal import modal_form_set
+from .mode_names import ModeNaming
 from .model import ModelSet
 from .norms import Metric
 from .reduction import CmcaResult, Variant, cmca
@@ -54,11 +55,21 @@ class BuildResult:
     grid: LpvGrid
 
     @property
+    def naming(self) -> ModeNaming:
+        """The names of the aligned modes: :attr:`.AlignmentResult.naming` (set by :func:`build_grid`), or
+        the fallback names for an alignment that was not named (:func:`.with_mode_names`)."""
+        return self.alignment.naming or _fallback_naming(self.alignment)
+
+    @property
     def mode_names(self) -> tuple[str, ...]:
-        """The name of every aligned mode (:attr:`.AlignmentResult.naming`), by aligned index."""
-        naming = self.alignment.naming
-        assert naming is not None, "build_grid names the aligned modes"
-        return naming.names
+        """The name of every aligned mode, by aligned index (:attr:`naming`)."""
+        return self.naming.names
+
+
+def _fallback_naming(alignment: AlignmentResult) -> ModeNaming:
+    naming = with_mode_names(alignment).naming
+    assert naming is not None
+    return naming
 
 
 def _noop(_stage: str, _done: int, _total: int) -> None:
@@ -256,8 +267,7 @@ def _summary_1d(result: BuildResult, grid_id: str | None) -> dict[str, Any]:
 def _names_summary(result: BuildResult) -> dict[str, Any]:
     """``mode_names`` (every aligned mode), ``retained_mode_names``, ``mode_names_source`` and
     ``mode_name_warnings`` (the modes whose character changes along the grid)."""
-    naming = result.alignment.naming
-    assert naming is not None
+    naming = result.naming
     source = ("the set, checked at every grid point" if naming.checked else "the set, first grid point only"
               if naming.given else "fallback: mode k (natural frequency at the first grid point), k 1-based")
     return {
