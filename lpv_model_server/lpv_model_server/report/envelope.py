@@ -81,7 +81,7 @@ def fig_flutter_boundary(result: BuildResult, flutter: Mapping[float, FlutterPoi
     xx, yy = np.meshgrid(x, y, indexing="ij")
     ax.plot(xx.ravel(), yy.ravel(), ".", color="0.3", ms=3)
     if handles:
-        ax.legend(handles=handles, loc="lower left", fontsize=8)
+        ax.legend(handles=handles, loc="upper left", fontsize=8)  # the stable (low Mach) side
     ax.set_xlabel(_label(g.names[0]))
     ax.set_ylabel(_label(g.names[1]))
     more = "" if g.ndim == 2 else f" (least over {', '.join(g.names[2:])})"
