@@ -42,6 +42,7 @@ of two or more values).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -54,11 +55,12 @@ from ._blas import single_blas_thread
 from .distributed import IN_PROCESS, Executor
 from .errors import AlignmentError, InvalidValueError
 from .modal import ModalModel, modal_form_set
+from .mode_names import ModeNaming, name_aligned_modes
 from .model import ModelSet, StateSpaceModel
 from .norms import Inputs, Metric, block_offsets, input_columns, modal_block_vectors, mode_distance_matrix
 from .parameter_grid import ParameterGrid
 
-__all__ = ["AlignmentResult", "align_modes", "auto_sigma", "edge_distances", "permute_modes"]
+__all__ = ["AlignmentResult", "align_modes", "auto_sigma", "edge_distances", "permute_modes", "with_mode_names"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -104,13 +106,15 @@ class AlignmentResult:
         The elementary faces whose matchings do not compose to the identity: ``{"axes": [r, s],
         "cell": multi-index of the lowest corner, "points": the four flat numbers in cycle order,
         "modes": aligned modes that do not come back to themselves}``.  Empty on a 1-D grid.
+    real_modes : str
+        The rule the real (1x1) modes were matched by, ``"distance"`` or ``"order"`` (module docstring).
     twisted_faces : tuple of dict
         The elementary faces (same keys) around which a mode's shape turns round: its best basis
         matches on the four edges compose to a sign flip (real mode) or a turn beyond 90 degrees
         (complex pair), so that no choice of bases matches all four; that mode's interpolation
         inside the cell is unreliable.  A warning, not an alignment error.  Empty on a 1-D grid.
-    real_modes : str
-        The rule the real (1x1) modes were matched by, ``"distance"`` or ``"order"`` (module docstring).
+    naming : ModeNaming or None
+        The names of the aligned modes (:func:`with_mode_names`); ``None`` until named.
     """
 
     models: tuple[ModalModel, ...]
@@ -129,6 +133,7 @@ class AlignmentResult:
     inconsistent_faces: tuple[dict[str, object], ...] = ()
     real_modes: str = "distance"
     twisted_faces: tuple[dict[str, object], ...] = ()
+    naming: ModeNaming | None = None
 
     @property
     def n_modes(self) -> int:
@@ -605,3 +610,17 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
 def _has_modes(modal: Sequence[ModalModel]) -> bool:
     """Whether any model of the sequence has an aeroelastic mode."""
     return any(mm.n_modes for mm in modal)
+
+
+def with_mode_names(result: AlignmentResult, point_names: Sequence[Sequence[str]] = ()) -> AlignmentResult:
+    """The alignment with its modes named (:attr:`AlignmentResult.naming`).
+
+    Aligned mode ``j`` gets the name of the mode it is at the first grid point, and where
+    ``point_names`` has every point's names (each in that point's own modal-form order) the
+    mode's character is checked along the grid; without names, ``"mode k (w rad/s)"``
+    (:func:`~lpv_model_server.mode_names.name_aligned_modes`).
+    """
+    pg = result.grid if result.grid is not None else ParameterGrid(
+        {"point": np.arange(len(result.models), dtype=float)})
+    naming = name_aligned_modes(result.permutations, result.models[0], pg, point_names)
+    return dataclasses.replace(result, naming=naming)

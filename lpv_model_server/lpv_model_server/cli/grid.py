@@ -93,7 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--json", help="write the table as JSON here (else printed)")
 
     fl = sub.add_parser("flutter", parents=[common], help="p-k flutter analysis of a wing",
-                        description="Flutter speed, frequency and mode by the p-k method with Theodorsen's function.")
+                        description="Flutter speed, frequency and mode by the p-k method with Theodorsen's "
+                        "function, and the onset from the eigenvalues of the generated models; for an envelope "
+                        "also both at each of its altitudes.")
     fl.add_argument("--preset", default="goland", help="preset name or wing YAML file")
     fl.add_argument("--density", type=positive_number, default=None, help="air density (kg/m^3); default from altitude")
     fl.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -115,7 +117,14 @@ def build_parser() -> argparse.ArgumentParser:
 def _generate(args: argparse.Namespace) -> int:
     from ..distributed import open_executor
     from ..io import save_model_set
-    from ..physics import assemble, generate_model_set, load_wing, mode_names, station_positions
+    from ..physics import (
+        assemble,
+        flutter_by_altitude,
+        generate_model_set,
+        load_wing,
+        point_mode_names,
+        station_positions,
+    )
 
     prog = Progress(quiet=args.quiet)
     cfg = load_wing(args.preset)
@@ -123,8 +132,14 @@ def _generate(args: argparse.Namespace) -> int:
     with open_executor(scheduler=args.scheduler, workers=args.workers, progress=prog,
                        timeout=args.connect_timeout) as ex:
         ms = generate_model_set(asm, executor=ex)
+        # The flutter points (p-k, eigenvalues) of every altitude of an envelope, for the report's boundaries.
+        flutter = flutter_by_altitude(cfg, executor=ex) if len(cfg.altitudes) > 1 else None
+    # The names depend on the beam's mode shapes only, the same at every altitude.  Every point's are
+    # written when the points have equally many modes (else the set cannot be aligned anyway).
+    names = point_mode_names(asm, ms.models)
+    same = len({len(row) for row in names}) == 1
     save_model_set(ms, args.output, mat_version=args.mat_version, stations=station_positions(cfg),
-                   mode_names=mode_names(asm, ms[0]))
+                   mode_names=names[0], point_mode_names=names if same else (), flutter=flutter)
     prog.note(f"wrote {args.output}: {len(ms)} models, {ms[0].n_states} states, {_axes_text(ms.grid)}")
     return EXIT_OK
 
@@ -138,14 +153,14 @@ def _axes_text(grid: Any) -> str:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from ..io import load_model_set, load_stations, model_set_hash, save_grid
+    from ..io import load_model_set, load_point_mode_names, load_stations, model_set_hash, save_grid
     from ..pipeline import build_grid, summary
-    from ..schedule import LpvGrid
 
     prog = Progress(quiet=args.quiet)
     ms = load_model_set(args.models)
     stations = load_stations(args.models)
-    result = build_grid(ms, norm=args.norm, delta=args.delta, criterion=args.criterion, n_modes=args.modes,
+    result = build_grid(ms, mode_names=load_point_mode_names(args.models), norm=args.norm, delta=args.delta,
+                        criterion=args.criterion, n_modes=args.modes,
                         energy=args.energy, sigma=args.sigma, strategy=args.strategy, variant=args.cmca_variant,
                         source_hash=model_set_hash(ms), progress=prog, scheduler=args.scheduler,
                         workers=args.workers, connect_timeout=args.connect_timeout,
@@ -153,11 +168,15 @@ def _build(args: argparse.Namespace) -> int:
     grid = result.grid
     if stations:
         # Carried to the node, whose wing-tip responses give each station's position.
-        grid = LpvGrid(grid.models, grid.modes, {**grid.provenance, "station_positions": stations})
+        grid = dataclasses.replace(grid, provenance={**grid.provenance, "station_positions": stations})
     gid = save_grid(grid, args.output)
     if args.json:
         write_json(args.json, summary(result, grid_id=gid))
     red = result.reduction
+    changes = result.alignment.naming.changes if result.alignment.naming is not None else ()
+    if changes:
+        prog.note(f"WARNING: {len(changes)} aligned mode(s) change character along the grid (named after the first "
+                  "point; mode_name_warnings in the JSON summary)")
     if result.alignment.inconsistent_faces:
         prog.note(f"WARNING: {len(result.alignment.inconsistent_faces)} inconsistent face(s) of the grid (built "
                   "with --allow-inconsistent; listed in the JSON summary)")
@@ -230,7 +249,7 @@ def _plain(value: Any) -> Any:
 
 
 def _flutter(args: argparse.Namespace) -> int:
-    from ..physics import assemble, flutter_analysis, load_wing, state_space_flutter
+    from ..physics import assemble, flutter_analysis, flutter_by_altitude, load_wing, state_space_flutter
 
     cfg = load_wing(args.preset)
     asm = assemble(cfg)
@@ -243,6 +262,9 @@ def _flutter(args: argparse.Namespace) -> int:
     data["state_space"]["lag_fit_error"] = None if asm.lags is None else asm.lags.fit_error
     pk_mach, ss_mach = res.flutter_mach, onset.mach
     data["mach_difference"] = ss_mach - pk_mach if ss_mach is not None and pk_mach is not None else None
+    if len(cfg.altitudes) > 1 and args.density is None:  # an envelope: both onsets at each of its altitudes
+        data["altitudes"] = [{"altitude": h, "pk_flutter_mach": pt.pk_mach, "state_space_flutter_mach":
+                              pt.state_space_mach} for h, pt in flutter_by_altitude(cfg).items()]
     if args.json:
         print(json.dumps(data, indent=2))
     else:
@@ -254,6 +276,9 @@ def _flutter(args: argparse.Namespace) -> int:
         for key in ("mach", "speed", "frequency", "n_states", "lag_fit_error"):
             print(f"state_space_flutter_{key}: {data['state_space'][key]}")
         print(f"mach_difference: {data['mach_difference']}")
+        for row in data.get("altitudes", []):
+            print(f"altitude {row['altitude']:g} m: pk_flutter_mach {row['pk_flutter_mach']}, "
+                  f"state_space_flutter_mach {row['state_space_flutter_mach']}")
     return EXIT_OK
 
 
@@ -273,7 +298,7 @@ def _inspect(args: argparse.Namespace) -> int:
         "inputs": list(first.input_names),
         "disturbances": list(first.disturbance_names),
         "outputs": list(first.output_names),
-        "modes": [dataclasses.asdict(m) for m in grid.modes],
+        "modes": [{**dataclasses.asdict(m), "label": lab} for m, lab in zip(grid.modes, grid.mode_labels, strict=True)],
         "provenance": grid.provenance,
         "poles": [[[float(z.real), float(z.imag)] for z in m.poles if z.imag >= 0] for m in grid.models.models],
     }
@@ -285,7 +310,7 @@ def _inspect(args: argparse.Namespace) -> int:
         print(f"  {name}: {', '.join(f'{v:g}' for v in vals)}")
     print(f"  states {first.n_states}, inputs {list(first.input_names)}, disturbances {list(first.disturbance_names)}, "
           f"outputs {first.n_outputs}")
-    print("  modes: " + ", ".join(f"{m.name} ({m.size})" for m in grid.modes))
+    print("  modes: " + ", ".join(f"{lab} ({m.size})" for m, lab in zip(grid.modes, grid.mode_labels, strict=True)))
     prov = grid.provenance
     for key in ("norm", "delta", "criterion", "sigma", "strategy", "real_modes", "source_hash", "tool_version"):
         if key in prov:
@@ -294,7 +319,7 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from ..io import load_grid, load_model_set, model_set_hash
+    from ..io import load_flutter_points, load_grid, load_model_set, load_point_mode_names, model_set_hash
     from ..pipeline import build_grid
     from ..report import write_report
 
@@ -312,14 +337,14 @@ def _report(args: argparse.Namespace) -> int:
                         strategy=prov["strategy"], variant=prov.get("cmca_variant", "sigma"), source_hash=src,
                         progress=prog, allow_inconsistent=bool(prov.get("inconsistent_faces", 0)),
                         # Grid files from before the key matched every mode by distance.
-                        real_modes=prov.get("real_modes", "distance"))
+                        real_modes=prov.get("real_modes", "distance"), mode_names=load_point_mode_names(args.models))
     if list(result.cmca.retained) != list(prov["retained_modes"]) or \
             list(result.reduction.retained) != list(prov["retained_points"]):
         raise InvalidValueError(f"re-running the pipeline recorded in {args.grid} does not reproduce its retained "
                                 "points and modes")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    files = write_report(result, out, progress=prog)
+    files = write_report(result, out, progress=prog, flutter=load_flutter_points(args.models))
     prog.note(f"wrote {len(files)} files to {out} (open {out / 'index.html'})")
     return EXIT_OK
 
