@@ -21,7 +21,8 @@ import socket
 import struct
 import sys
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +36,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -315,17 +316,22 @@ class ModelServerNode(LifecycleNode):
         # One Float64 topic per axis: mach_topic for the Mach axis, the axis name for the others
         # (remap them as usual).  Raw: the callback reads the one float64 of the CDR (after the
         # 4-byte encapsulation header) instead of having a Float64 object built for it.
+        # A publisher matched or unmatched on an input (on the node's side of the match: the earliest
+        # moment its samples are taken) is reported at once ("publishers", key input_publishers).
         assert self.serving is not None
         self.axis_subs: dict[str, Any] = {}
+        self.input_publishers: dict[str, int] = {}
         self.axis_callbacks = {axis: self._axis_callback(axis) for axis in self.serving.loaded.grid.parameter_names}
         for axis, callback in self.axis_callbacks.items():
             topic = str(self.get_parameter("mach_topic").value) if axis == "mach" else axis
             sub = self.create_subscription(Float64, topic, callback, qos_in, raw=True,
-                                           qos_overriding_options=overrides)
+                                           qos_overriding_options=overrides,
+                                           event_callbacks=self._input_events(axis))
             self.axis_subs[axis] = sub
             add(("subscription", sub))
         self.sub_input = self.create_subscription(SchedulingInput, self.get_parameter("input_topic").value,
-                                                  self._on_input, qos_in, qos_overriding_options=overrides)
+                                                  self._on_input, qos_in, qos_overriding_options=overrides,
+                                                  event_callbacks=self._input_events("input"))
         add(("subscription", self.sub_input))
         add(("service", self.create_service(GetModel, "lpv/get_model", self._on_get_model)))
         # Its own callback group: the service's coroutine stays in progress while a worker thread
@@ -400,32 +406,64 @@ class ModelServerNode(LifecycleNode):
         value: float = struct.unpack_from("<d" if data[1] & 1 else ">d", data, 4)[0]
         return value
 
-    def _drain(self, sub: Any) -> list[Any]:
-        """The samples waiting in a subscription's reader, oldest first (input batching)."""
-        out: list[Any] = []
-        if not self.batching:
-            return out
+    @staticmethod
+    def _waiting(sub: Any) -> list[tuple[Any, Any]]:
+        """The samples waiting in a subscription's reader with their MessageInfo, oldest first."""
+        out: list[tuple[Any, Any]] = []
         handle = sub.handle
         with handle:
             for _ in range(_DRAIN_LIMIT):
                 got = handle.take_message(sub.msg_type, sub.raw)
                 if got is None:
                     break
-                out.append(got[0])
+                out.append(got)
         return out
 
+    def _drain(self, sub: Any) -> list[Any]:
+        """The samples waiting in a subscription's reader, oldest first (input batching; none without)."""
+        return [msg for msg, _ in self._waiting(sub)] if self.batching else []
+
     def _axis_callback(self, axis: str) -> Any:
-        def on_value(data: bytes) -> None:
+        """The raw callback of ``axis``' Float64 topic.
+
+        On one axis the sample is served as it comes (with the backlog under input batching).  On
+        several, the executor takes the ready readers in their order of creation, not in the order
+        their samples came: so the callback also takes every sample waiting on every axis and
+        serves them all in the order of their reception (the DDS reception timestamps of their
+        MessageInfo): a point never pairs a value with an older one of another axis than the one
+        that arrived before it.
+        """
+        assert self.serving is not None
+        if len(self.serving.loaded.grid.parameter_names) == 1:
+            def on_value(data: bytes) -> None:
+                if not self.active:
+                    return
+                values = [self._mach_of(data)] + [self._mach_of(d) for d in self._drain(self.axis_subs[axis])]
+                self._take([{axis: v} for v in values], self.get_clock().now().nanoseconds)
+
+            return on_value
+
+        def on_sample(data: bytes, info: Mapping[str, int]) -> None:
             if not self.active:
                 return
-            values = [self._mach_of(data)] + [self._mach_of(d) for d in self._drain(self.axis_subs[axis])]
-            self._take([{axis: v} for v in values], self.get_clock().now().nanoseconds)
+            samples = [(info["received_timestamp"], axis, data)]
+            for name, sub in self.axis_subs.items():
+                samples += [(i["received_timestamp"], name, d) for d, i in self._waiting(sub)]
+            samples.sort(key=lambda sample: sample[0])  # stable: ties keep this sample first
+            updates = [{name: self._mach_of(d)} for _, name, d in samples]
+            now_ns = self.get_clock().now().nanoseconds
+            for batch in [updates] if self.batching else [[u] for u in updates]:
+                self._take(batch, now_ns)
 
-        return on_value
+        return on_sample
 
     def _on_mach_raw(self, data: bytes) -> None:
-        """The Mach topic's callback (the 1-D contract)."""
-        self.axis_callbacks["mach"](data)
+        """The Mach topic's callback (the 1-D contract; on several axes as if received now)."""
+        callback = self.axis_callbacks["mach"]
+        if len(self.axis_callbacks) == 1:
+            callback(data)
+        else:
+            callback(data, {"received_timestamp": time.time_ns()})
 
     def _on_input(self, msg: Any) -> None:
         if not self.active or self.serving is None:
@@ -679,6 +717,17 @@ class ModelServerNode(LifecycleNode):
         if self.active:
             self._publish_diagnostics(self._health(self._now()), "subscribers")
 
+    def _input_events(self, key: str) -> SubscriptionEventCallbacks:
+        """The matched-event callback of one input (``key``: its axis, or ``input`` for the stamped input)."""
+        self.input_publishers[key] = 0
+
+        def matched(info: Any) -> None:
+            self.input_publishers[key] = int(info.current_count)
+            if self.active:
+                self._publish_diagnostics(self._health(self._now()), "publishers")
+
+        return SubscriptionEventCallbacks(matched=matched)
+
     def _publish_diagnostics(self, h: Health, trigger: str) -> None:
         """One array, one status per concern (input, model, grid), named ``<node>: <concern>``."""
         serving = self.serving
@@ -702,6 +751,8 @@ class ModelServerNode(LifecycleNode):
                   KeyValue(key="input_rate_hz", value="unknown" if rate is None else f"{rate:.4g}"),
                   KeyValue(key="expected_input_rate_min_hz", value=f"{self.rate.expected_min:g}"),
                   KeyValue(key="expected_input_rate_max_hz", value=f"{self.rate.expected_max:g}"),
+                  KeyValue(key="input_publishers",
+                           value=",".join(f"{k}={n}" for k, n in self.input_publishers.items())),
                   subscribers]
         model = [*common, subscribers, KeyValue(key="publish_failures", value=str(self.n_publish_failures)),
                  KeyValue(key="last_error", value=self.last_error)]
