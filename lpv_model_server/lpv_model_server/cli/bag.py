@@ -99,14 +99,16 @@ def build_parser() -> argparse.ArgumentParser:
     rei.add_argument("bag", metavar="BAG", help="bag directory")
 
     rep = sub.add_parser("replay", parents=[common], help="replay a bag through the model-server node, record it",
-                         description="Start the model-server node on GRID, play the Mach topic of BAG into it and "
-                         "record the input and every output of the node into the bag OUTPUT; stop once the node "
-                         "has reported every input. Needs the ROS environment.")
+                         description="Start the model-server node on GRID, play the input topics of BAG into it "
+                         "(every std_msgs/Float64 topic, one per axis: .../mach, .../altitude, ...; and an "
+                         "lpv_msgs/SchedulingInput topic) and record the inputs and every output of the node into "
+                         "the bag OUTPUT; stop once the node has reported every input. Needs the ROS environment.")
     rep.add_argument("grid", metavar="GRID", help="grid file written by lpv-grid build")
-    rep.add_argument("bag", metavar="BAG", help="input bag (Mach on --input-topic)")
+    rep.add_argument("bag", metavar="BAG", help="input bag")
     rep.add_argument("-o", "--output", required=True, metavar="OUTPUT", help="bag directory to create")
     rep.add_argument("--rate", type=positive_number, default=1.0, help="speed factor (default 1)")
-    rep.add_argument("--input-topic", default="/mach", metavar="T", help="Mach topic of BAG (default /mach)")
+    rep.add_argument("--input-topic", action="append", dest="input_topics", metavar="T",
+                     help="play only this input topic of BAG (repeatable; default: every input topic)")
     rep.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                      help="a node parameter, as with --ros-args -p (repeatable)")
     rep.add_argument("--overwrite", action="store_true", help="replace an existing bag at OUTPUT")
@@ -251,7 +253,8 @@ def _replay(args: argparse.Namespace) -> int:
         from ..ros.replay import replay
     except ImportError as exc:
         raise _missing(exc) from None
-    res = replay(args.grid, args.bag, args.output, rate=args.rate, node_params=params, input_topic=args.input_topic,
+    res = replay(args.grid, args.bag, args.output, rate=args.rate, node_params=params,
+                 input_topics=args.input_topics,
                  overwrite=args.overwrite, timeout=args.timeout, note=prog.note)
     counts = ", ".join(f"{topic}: {n}" for topic, n in res.recorded.items())
     prog.note(f"wrote {res.output}: {sum(res.recorded.values())} messages ({counts}) in {res.wall_time:.1f} s")

@@ -1,12 +1,19 @@
 """Replay a recorded flight through the model server and record what it publishes.
 
 :func:`replay` starts the node (``python -m lpv_model_server.ros.node``) on a grid file, records
-its outputs and the input into a new bag (:func:`lpv_model_server.ros.bag_tools.record`, in this
-process), plays the input bag into it (``lpv-bag play`` as a separate process, waiting until the
-node and the recorder have both subscribed, and for the acknowledgement of every message), and
-stops once the node has taken every input and said so: the event diagnostic that reports the input
-as stale with ``inputs_received`` equal to the number of messages played.  That diagnostic is the
-last message of a replay, so the output bag holds everything the node published for the input.
+its outputs and the inputs into a new bag (:func:`lpv_model_server.ros.bag_tools.record`, in this
+process), plays the input topics of the bag into it (``lpv-bag play`` as a separate process,
+waiting until the node and the recorder have both subscribed to each, and for the acknowledgement
+of every message), and stops once the node has taken every input and said so: the event diagnostic
+that reports the input as stale with ``inputs_received`` equal to the number of messages played.
+That diagnostic is the last message of a replay, so the output bag holds everything the node
+published for the input.
+
+The input topics are those of the bag with a type the node takes (std_msgs/Float64 per axis,
+lpv_msgs/SchedulingInput), or the ones named.  A Float64 topic whose last name is ``mach`` (or the
+only Float64 topic) is the node's ``mach_topic``; any other Float64 topic ``.../<axis>`` feeds the
+axis of its last name (the node's ``<axis>`` topic, remapped to it); a SchedulingInput topic is the
+node's ``input_topic``.
 
 The process calling it needs the ROS environment (``source scripts/ros_env.sh``); the node and
 the player inherit it, including ``ROS_DOMAIN_ID``.
@@ -29,15 +36,18 @@ from .bag_tools import RecordResult, record
 from .bagio import bag_info, topic_name
 from .typestore import lpv_typestore
 
-__all__ = ["OUTPUT_TOPICS", "REPLAY_PARAMS", "ReplayResult", "replay"]
+__all__ = ["INPUT_TYPES", "OUTPUT_TOPICS", "REPLAY_PARAMS", "ReplayResult", "input_arguments", "replay"]
 
-#: What a replay records: the input and everything the node publishes.
-OUTPUT_TOPICS = ("/mach", "/lpv/model", "/lpv/wing_tip_response", "/diagnostics", "/lpv/grid_info")
+#: What a replay records besides the inputs: everything the node publishes.
+OUTPUT_TOPICS = ("/lpv/model", "/lpv/wing_tip_response", "/diagnostics", "/lpv/grid_info")
+#: The message types the node takes as input (per-axis values; every axis by name, stamped).
+FLOAT64, STAMPED = "std_msgs/msg/Float64", "lpv_msgs/msg/SchedulingInput"
+INPUT_TYPES = (FLOAT64, STAMPED)
 
 #: The node's parameters in a replay (``node_params`` go on top): every input served in turn (no
 #: batching of a backlog), the input taken reliably and the models kept (reliable, deep history), so
 #: that a replay on a loaded machine gives the outputs of the input sequence, not of its timing.
-#: (The input topic's reliability override is added for the topic played.)
+#: (The input topics' reliability overrides are added for the topics played.)
 REPLAY_PARAMS = {"input_batching": False, "qos_overrides./lpv/model.publisher.depth": 1000}
 
 
@@ -93,8 +103,42 @@ def _stop(proc: subprocess.Popen[str], timeout: float) -> None:
             proc.wait()
 
 
+def input_arguments(topics: Mapping[str, str]) -> tuple[dict[str, Any], list[str], list[str]]:
+    """The node's parameters (with the reliability overrides) and remapping arguments that connect it
+    to the input ``topics`` (absolute name -> message type; see the module docstring), and the keys
+    of its diagnostic ``input_publishers`` they feed (an axis, or ``input`` for the stamped input).
+
+    Raises
+    ------
+    LpvError
+        For a topic of another type, or two topics for one axis (or two stamped-input topics).
+    """
+    floats = [name for name, msgtype in topics.items() if msgtype == FLOAT64]
+    params: dict[str, Any] = {}
+    remaps: list[str] = []
+    axes: dict[str, str] = {}
+    for name, msgtype in topics.items():
+        base = name.rsplit("/", 1)[-1]
+        if msgtype == FLOAT64:
+            axis = "mach" if base == "mach" or len(floats) == 1 else base
+            key = "mach_topic" if axis == "mach" else None
+        elif msgtype == STAMPED:
+            axis, key = "input", "input_topic"
+        else:
+            raise LpvError(f"input topic {name} has type {msgtype}; the node takes {' or '.join(INPUT_TYPES)}")
+        if axis in axes:
+            raise LpvError(f"input topics {axes[axis]} and {name} both feed {axis}")
+        axes[axis] = name
+        if key is not None:
+            params[key] = name
+        else:
+            remaps += ["-r", f"{axis}:={name}"]
+        params[f"qos_overrides.{name}.subscription.reliability"] = "reliable"
+    return params, remaps, list(axes)
+
+
 def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: float = 1.0,
-           node_params: Mapping[str, Any] | None = None, input_topic: str = "/mach",
+           node_params: Mapping[str, Any] | None = None, input_topics: Sequence[str] | None = None,
            topics: Sequence[str] = OUTPUT_TOPICS, overwrite: bool = False, timeout: float = 60.0,
            note: Callable[[str], None] | None = None) -> ReplayResult:
     """Play ``bag`` through a model-server node on ``grid_file`` and record its outputs to ``output``.
@@ -104,13 +148,15 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
     grid_file : str or Path
         The grid file the node serves.
     bag : str or Path
-        The input bag (its ``input_topic`` is played; other topics are ignored).
+        The input bag (its input topics are played; other topics are ignored).
     output : str or Path
-        The bag to write (MCAP, metadata version 9) with ``topics``.
+        The bag to write (MCAP, metadata version 9) with the input topics and ``topics``.
     rate : float
         Playback speed factor.
     node_params : mapping, optional
         Extra node parameters (``name -> value``), e.g. ``{"deadband": 0.002}``.
+    input_topics : sequence of str, optional
+        The topics to play (default: every topic of the bag of a type in :data:`INPUT_TYPES`).
     timeout : float
         Seconds allowed for each wait (start-up, and the end of the replay after the last message).
 
@@ -121,20 +167,27 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
     """
     say = note or (lambda _text: None)
     info = bag_info(bag)
-    topic = topic_name(input_topic)
-    n_inputs = info.topic(topic).count
+    if input_topics is None:
+        inputs = {t.name: t.msgtype for t in info.topics if t.msgtype in INPUT_TYPES}
+        if not inputs:
+            raise LpvError(f"{bag}: no topic of type {' or '.join(INPUT_TYPES)} to replay")
+    else:
+        inputs = {t.name: t.msgtype for t in (info.topic(topic_name(name)) for name in input_topics)}
+    n_inputs = sum(info.topic(name).count for name in inputs)
     if n_inputs == 0:
-        raise LpvError(f"{bag}: topic {topic} has no messages to replay")
+        raise LpvError(f"{bag}: topics {', '.join(inputs)} have no messages to replay")
     t0 = time.monotonic()
-    params = {"grid_file": str(Path(grid_file).resolve()), "mach_topic": topic, **REPLAY_PARAMS,
-              f"qos_overrides.{topic}.subscription.reliability": "reliable", **(node_params or {})}
-    node = subprocess.Popen([sys.executable, "-m", "lpv_model_server.ros.node", "--ros-args", *_param_args(params)],
+    wiring, remaps, keys = input_arguments(inputs)
+    params = {"grid_file": str(Path(grid_file).resolve()), **REPLAY_PARAMS, **wiring, **(node_params or {})}
+    node = subprocess.Popen([sys.executable, "-m", "lpv_model_server.ros.node", "--ros-args", *_param_args(params),
+                             *remaps],
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     node_log = _Lines(node.stderr)
     player: subprocess.Popen[str] | None = None
     stop = threading.Event()
     done = threading.Event()
-    state: dict[str, Any] = {"last_received": None, "error": None, "result": None, "model_subscribers": 0}
+    state: dict[str, Any] = {"last_received": None, "error": None, "result": None, "model_subscribers": 0,
+                             "input_publishers": {}}
     store = lpv_typestore()
     diag_type = "diagnostic_msgs/msg/DiagnosticArray"
 
@@ -146,6 +199,8 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
             values = {kv.key: kv.value for kv in st.values}
             if "model_subscribers" in values:
                 state["model_subscribers"] = int(values["model_subscribers"])
+            if values.get("input_publishers"):
+                state["input_publishers"] = dict(item.split("=") for item in values["input_publishers"].split(","))
             if "inputs_received" not in values:
                 continue
             state["last_received"] = int(values["inputs_received"])
@@ -156,16 +211,24 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
 
     recorder_ready = threading.Event()
 
+    def inputs_matched() -> bool:
+        return all(int(state["input_publishers"].get(k, 0)) >= 1 for k in keys)
+
     def run_recorder() -> None:
         try:
-            # The input subscribed last: the player starts on seeing it, and by then every output
+            # The inputs subscribed last: the player starts on seeing them, and by then every output
             # subscription has matched the node's publishers (the first event diagnostic follows
             # the first input at once and must not be missed), and the node has reported (in a
-            # diagnostic) that its model publisher has matched this recorder too.
-            state["result"] = record(output, topics, overwrite=overwrite, discovery_timeout=timeout, stop=stop,
+            # diagnostic) that its model publisher has matched this recorder too and that its
+            # input subscriptions have matched the player's publishers (a sample that reaches a
+            # reader not matched yet on its side comes late, with a repair, after later samples
+            # of the other inputs).
+            state["result"] = record(output, [*inputs, *topics], overwrite=overwrite, discovery_timeout=timeout,
+                                     stop=stop,
                                      ready=lambda _names: recorder_ready.set(), on_message=watch, note=say,
-                                     subscribe_last=(topic,),
-                                     subscribe_last_when=lambda: state["model_subscribers"] >= 1)
+                                     subscribe_last=tuple(inputs),
+                                     subscribe_last_when=lambda: state["model_subscribers"] >= 1
+                                     and inputs_matched())
         except BaseException as exc:  # reported by the caller's thread
             state["error"] = exc
             recorder_ready.set()
@@ -180,10 +243,10 @@ def replay(grid_file: str | Path, bag: str | Path, output: str | Path, *, rate: 
             if time.monotonic() > deadline:
                 raise LpvError(f"the node did not start serving within {timeout:g} s")
         rec_thread.start()
-        # The player creates its publisher first and waits for two subscriptions (node and recorder),
-        # which is also what lets the recorder discover the input topic.
+        # The player creates its publishers first and waits for two subscriptions (node and recorder)
+        # on each, which is also what lets the recorder discover the input topics.
         player = subprocess.Popen([sys.executable, "-m", "lpv_model_server.cli.bag", "play", str(bag), "--quiet",
-                                   "--rate", repr(float(rate)), "--topics", topic, "--wait-for-subscribers", "2",
+                                   "--rate", repr(float(rate)), "--topics", *inputs, "--wait-for-subscribers", "2",
                                    "--wait-timeout", repr(float(timeout))],
                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                   text=True)
