@@ -26,7 +26,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rosenv
-from replay_expect import CLAMPED, HELD, expect
+from replay_expect import CLAMPED, HELD, expect, same_values
 
 from lpv_model_server.flight_profiles import FAULTS, PROFILES, START_NS, flight_profile
 from lpv_model_server.io import grid_id, load_grid
@@ -60,10 +60,6 @@ def default_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
     subprocess.run([str(LPV_GRID), "build", str(out / "models.npz"), "--norm", "h2", "--delta", "20", "--criterion",
                     "optimal", "--modes", "6", "-o", str(out / "grid.npz"), "--quiet"], check=True)
     return out / "grid.npz"
-
-
-def same_values(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
 
 
 @pytest.mark.parametrize("name", PROFILES)
@@ -101,7 +97,7 @@ def test_replay_through_the_node(name: str, default_grid: Path, tmp_path: Path, 
 
     # Models: count, order and status as predicted; each one the library's interpolation.
     models = by_topic["/lpv/model"]
-    assert [(m.mach, m.status, m.input_flags) for m in models] == exp.models
+    assert [(tuple(m.parameters), m.status, m.input_flags) for m in models] == exp.models
     gid = grid_id(grid)
     for m in models:
         ref = grid.evaluate(m.mach)
@@ -118,7 +114,7 @@ def test_replay_through_the_node(name: str, default_grid: Path, tmp_path: Path, 
 
     # Wing-tip responses: the library's response of the interpolated model at the response's Mach.
     responses = by_topic["/lpv/wing_tip_response"]
-    assert responses and responses[-1].mach == exp.last_mach
+    assert responses and (responses[-1].mach,) == exp.last_point
     for r in responses[:: max(1, len(responses) // 8)] + responses[-1:]:
         ref_r = tip_response(grid.evaluate(r.mach), excitation="gust", horizon=NODE["response_horizon"],
                              dt=NODE["response_dt"])
