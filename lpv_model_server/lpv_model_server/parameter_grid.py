@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import DimensionError, EnvelopeError, GridError, InvalidValueError
 
-__all__ = ["ParameterGrid", "corner_weights"]
+__all__ = ["ParameterGrid", "cell_weights", "corner_weights"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -356,6 +356,42 @@ def corner_weights(weights: NDArray[np.float64]) -> NDArray[np.float64]:
         t = w[..., a:a + 1]
         out = np.stack([out * (1.0 - t), out * t], axis=-1).reshape(*w.shape[:-1], 2 << a)
     return out
+
+
+def cell_weights(weights: Sequence[float], widths: Sequence[float]) -> tuple[list[float], FloatArray]:
+    """The corner weights of one point in its cell, and their derivatives along each axis.
+
+    Parameters
+    ----------
+    weights : sequence of float, length k
+        Per-axis ``t_a`` of the point in its cell.
+    widths : sequence of float, length k
+        Per-axis width of the cell (0 on a one-value axis).
+
+    Returns
+    -------
+    corner : list of float, length 2^k
+        The weight of each corner, as :func:`corner_weights` computes it (the same products in the
+        same order).
+    slopes : ndarray, shape (k, 2^k)
+        Row ``a``: ``width_a`` times the derivative of each corner's weight with respect to the
+        value on axis ``a``: ``+-prod_{b != a} (1 - t_b or t_b)`` (+ at the upper index of ``a``),
+        zero where ``width_a`` is 0.  ``slopes @ X / width`` is the partial slope of the
+        interpolant of the corner values ``X`` (2^k, ...); on one axis exactly
+        ``(X_upper - X_lower) / width``.
+    """
+    corner = [1.0]
+    for t in weights:
+        corner = [w * f for w in corner for f in (1.0 - t, t)]
+    k = len(weights)
+    slopes = np.zeros((k, 1 << k))
+    for a in range(k):
+        if widths[a] > 0:
+            row = [1.0]
+            for b, t in enumerate(weights):
+                row = [w * f for w in row for f in ((-1.0, 1.0) if b == a else (1.0 - t, t))]
+            slopes[a] = row
+    return corner, slopes
 
 
 def _axis_values(name: str, vals: ArrayLike) -> FloatArray:

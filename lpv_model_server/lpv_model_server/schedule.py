@@ -16,7 +16,6 @@ interval (the node's hot path), tested against the general code.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -27,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import DimensionError, InvalidValueError
 from .model import ModelSet, StateSpaceModel
-from .parameter_grid import ParameterGrid, corner_weights
+from .parameter_grid import ParameterGrid, cell_weights
 
 __all__ = ["LpvGrid", "ModeDescriptor", "OutOfEnvelope", "ScheduledModel"]
 
@@ -245,39 +244,34 @@ class LpvGrid:
         return {k: row[lo_k:hi_k].reshape(shape) for k, lo_k, hi_k, shape in self._layout}  # type: ignore[attr-defined]
 
     def _evaluate_cell(self, req: tuple[float, ...], *, clamp: bool) -> ScheduledModel:
-        """The multilinear interpolant of the point's cell, and its partial slopes (any number of axes)."""
+        """The multilinear interpolant of the point's cell, and its partial slopes (any number of axes):
+        the cell's ``2^k`` corner rows gathered once, the slopes along every axis in one product with
+        the derivatives of the corner weights (:func:`~lpv_model_server.parameter_grid.cell_weights`)."""
         pg = self.grid
         point, clamped, cells, weights = pg.cell(req, clamp=clamp)
-        corners = pg.corners(cells)
         flat: FloatArray = self._flat  # type: ignore[attr-defined]
-        cw = corner_weights(np.asarray(weights))
-        row = cw[0] * flat[corners[0]]
-        for c in range(1, len(corners)):
-            row = row + cw[c] * flat[corners[c]]
-        row.setflags(write=False)
-        k = pg.ndim
-        partials: dict[str, Mapping[str, FloatArray]] = {}
-        for a, name in enumerate(pg.names):
-            bit = 1 << (k - 1 - a)
-            lo, hi = cells[a]
-            width = float(pg.values[a][hi] - pg.values[a][lo])
-            drow = np.zeros(flat.shape[1])
-            if width > 0:
-                for c in range(len(corners)):
-                    if c & bit:
-                        continue
-                    # Weight of this edge of the cell along a: the product of the other axes' weights.
-                    w = math.prod(weights[b] if c & (1 << (k - 1 - b)) else 1.0 - weights[b]
-                                  for b in range(k) if b != a)
-                    drow = drow + w * ((flat[corners[c | bit]] - flat[corners[c]]) / width)
-            drow.setflags(write=False)
-            partials[name] = MappingProxyType(self._unflatten(drow))
-        values = self._unflatten(row)
-        model = StateSpaceModel._trusted(values["a"], values["b"], values["c"], values["d"], values["e"],
+        corner_rows = flat[list(pg.corners(cells))]  # (2^k, L)
+        widths = [float(v[hi] - v[lo]) for v, (lo, hi) in zip(pg.values, cells, strict=True)]
+        cw, slopes = cell_weights(weights, widths)
+        out = np.empty((1 + pg.ndim, flat.shape[1]))
+        np.multiply(cw[0], corner_rows[0], out=out[0])
+        for c in range(1, len(cw)):
+            out[0] += cw[c] * corner_rows[c]
+        np.divide(slopes @ corner_rows, [[w if w > 0 else 1.0] for w in widths], out=out[1:])
+        out.setflags(write=False)
+        rows = self._unflatten_rows(out)
+        partials = {name: MappingProxyType({key: x[1 + a] for key, x in rows.items()})
+                    for a, name in enumerate(pg.names)}
+        model = StateSpaceModel._trusted(rows["a"][0], rows["b"][0], rows["c"][0], rows["d"][0], rows["e"][0],
                                          self._names_ref)  # type: ignore[attr-defined]
         nan = float("nan")
         return ScheduledModel(nan, nan, model, {}, -1, -1, nan, bool(clamped), point, req,
                               MappingProxyType(partials), cells, weights, clamped)
+
+    def _unflatten_rows(self, rows: FloatArray) -> dict[str, FloatArray]:
+        """:meth:`_unflatten` of every row of ``rows`` (r, L) at once: ``key -> (r, *shape)``."""
+        return {k: rows[:, lo_k:hi_k].reshape(rows.shape[0], *shape)
+                for k, lo_k, hi_k, shape in self._layout}  # type: ignore[attr-defined]
 
     @classmethod
     def from_arrays(cls, parameter: ArrayLike, a: ArrayLike, b: ArrayLike, c: ArrayLike,
