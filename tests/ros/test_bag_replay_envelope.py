@@ -33,11 +33,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rosenv
 from replay_expect import CLAMPED, HELD, RgiReference, assert_matches, expect, same_values
 
+from lpv_model_server.errors import LpvError
 from lpv_model_server.flight_profiles import ENVELOPE_FAULTS, ENVELOPE_PROFILES, START_NS, flight_profile
 from lpv_model_server.io import grid_id, load_grid
 from lpv_model_server.ros.bagio import bag_info, read_messages
 from lpv_model_server.ros.convert import msg_partials
-from lpv_model_server.ros.replay import replay
+from lpv_model_server.ros.replay import input_arguments, replay
 from lpv_model_server.serving import tip_response
 
 BAGS = rosenv.ROOT / "bags"
@@ -177,3 +178,28 @@ def test_envelope_replay_through_the_node(name: str, envelope_grid: Path, tmp_pa
         assert all(m.status == 0 for m in models) and onsets == {1: 2, 2: 0}
         # The climb crosses the flutter boundary: stable at the start, an unstable mode at the end.
         assert events[1][3] == () and events[-1][3] != ()
+
+
+def test_replay_wires_every_input_topic_to_its_axis() -> None:
+    f64, stamped = "std_msgs/msg/Float64", "lpv_msgs/msg/SchedulingInput"
+    params, remaps, keys = input_arguments({"/mach": f64, "/altitude": f64, "/adc/input": stamped})
+    assert params == {"mach_topic": "/mach", "input_topic": "/adc/input",
+                      **{f"qos_overrides./{t}.subscription.reliability": "reliable"
+                         for t in ("mach", "altitude", "adc/input")}}
+    assert remaps == ["-r", "altitude:=/altitude"] and keys == ["mach", "altitude", "input"]
+    # One Float64 topic of any name is the Mach input (the 1-D contract of lpv-bag replay).
+    assert input_arguments({"/adc/m": f64})[0]["mach_topic"] == "/adc/m"
+    with pytest.raises(LpvError, match="both feed altitude"):
+        input_arguments({"/a/altitude": f64, "/b/altitude": f64})
+    with pytest.raises(LpvError, match="has type std_msgs/msg/String"):
+        input_arguments({"/mach": "std_msgs/msg/String"})
+
+
+def test_cli_replay_refuses_a_topic_the_bag_lacks(envelope_grid: Path, tmp_path: Path) -> None:
+    res = subprocess.run([str(rosenv.ROOT / ".venv" / "bin" / "lpv-bag"), "replay", str(envelope_grid),
+                          str(BAGS / "envelope_climb"), "-o", str(tmp_path / "out"), "--input-topic", "/mach",
+                          "--input-topic", "/airspeed"], capture_output=True, text=True, timeout=120,
+                         env=rosenv.ros_env())
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 1 and len(lines) == 1 and lines[0].startswith("ERROR: ") and "/airspeed" in lines[0]
+    assert not (tmp_path / "out").exists()
