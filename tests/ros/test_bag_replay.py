@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rosenv
 from replay_expect import CLAMPED, HELD, expect, same_values
 
-from lpv_model_server.flight_profiles import FAULTS, PROFILES, START_NS, flight_profile
+from lpv_model_server.flight_profiles import ENVELOPE_PROFILES, FAULTS, PROFILES, START_NS, flight_profile
 from lpv_model_server.io import grid_id, load_grid
 from lpv_model_server.physics import load_wing
 from lpv_model_server.ros.bagio import bag_info, read_messages
@@ -62,20 +62,22 @@ def default_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out / "grid.npz"
 
 
-@pytest.mark.parametrize("name", PROFILES)
+@pytest.mark.parametrize("name", PROFILES + ENVELOPE_PROFILES)
 def test_committed_bag_is_its_profile(name: str) -> None:
     prof = flight_profile(name)
     info = bag_info(BAGS / name)
     assert info.version == 9 and info.storage == "mcap" and info.start_ns == START_NS
-    topic = info.topic("/mach")
-    assert topic.msgtype == "std_msgs/msg/Float64" and topic.count == prof.times.size
-    assert topic.qos.reliability == "reliable" and topic.qos.durability == "volatile" and topic.qos.depth == 10
+    axes = prof.played_axes()
+    assert [t.name for t in info.topics] == [f"/{axis}" for axis in prof.axes]
+    for axis in prof.axes:  # one Float64 topic per axis
+        topic = info.topic(f"/{axis}")
+        assert topic.msgtype == "std_msgs/msg/Float64" and topic.count == axes.count(axis)
+        assert topic.qos.reliability == "reliable" and topic.qos.durability == "volatile" and topic.qos.depth == 10
     msgs = list(read_messages(BAGS / name))
-    stamps = np.array([m.timestamp_ns for m in msgs])
-    values = np.array([m.decode().data for m in msgs])
     t, v = prof.played()
-    np.testing.assert_array_equal(stamps, START_NS + np.round(t * 1e9).astype(np.int64))
-    assert same_values(values, v)
+    assert [m.topic for m in msgs] == [f"/{a}" for a in axes]
+    np.testing.assert_array_equal([m.timestamp_ns for m in msgs], START_NS + np.round(t * 1e9).astype(np.int64))
+    assert same_values(np.array([m.decode().data for m in msgs]), v)
 
 
 @pytest.mark.parametrize("name", PROFILES)

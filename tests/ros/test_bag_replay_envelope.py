@@ -4,7 +4,8 @@ As tests/ros/test_bag_replay.py does for the Mach bags: the node runs as its own
 built here from the ``gtm-like-envelope`` preset (the settings of scripts/demo.sh, and
 ``--allow-inconsistent``: the known limit of that set's lag modes, see scripts/make_bags.py),
 ``lpv-bag play`` publishes both input topics of the bag (``/mach`` and ``/altitude``), and the outputs
-are recorded into a real bag.  That bag is checked against an independent derivation:
+are recorded into a real bag (that the committed input bags are their profiles is checked in
+tests/ros/test_bag_replay.py).  That bag is checked against an independent derivation:
 
 * every model equals ``scipy.interpolate.RegularGridInterpolator`` over the retained grid's
   matrices at the model's point to 1e-12 (relative to the largest entry), and its slopes along
@@ -34,9 +35,9 @@ import rosenv
 from replay_expect import CLAMPED, HELD, RgiReference, assert_matches, expect, same_values
 
 from lpv_model_server.errors import LpvError
-from lpv_model_server.flight_profiles import ENVELOPE_FAULTS, ENVELOPE_PROFILES, START_NS, flight_profile
+from lpv_model_server.flight_profiles import ENVELOPE_FAULTS, ENVELOPE_PROFILES, flight_profile
 from lpv_model_server.io import grid_id, load_grid
-from lpv_model_server.ros.bagio import bag_info, read_messages
+from lpv_model_server.ros.bagio import read_messages
 from lpv_model_server.ros.convert import msg_partials
 from lpv_model_server.ros.replay import input_arguments, replay
 from lpv_model_server.serving import tip_response
@@ -64,23 +65,6 @@ def envelope_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
     subprocess.run([str(LPV_GRID), "build", str(out / "envelope.npz"), *settings, "-o", str(out / "grid2d.npz"),
                     "--quiet"], check=True)
     return out / "grid2d.npz"
-
-
-@pytest.mark.parametrize("name", ENVELOPE_PROFILES)
-def test_committed_envelope_bag_is_its_profile(name: str) -> None:
-    prof = flight_profile(name)
-    info = bag_info(BAGS / name)
-    assert info.version == 9 and info.storage == "mcap" and info.start_ns == START_NS
-    axes = prof.played_axes()
-    for axis in AXES:
-        topic = info.topic(f"/{axis}")
-        assert topic.msgtype == "std_msgs/msg/Float64" and topic.count == axes.count(axis)
-        assert topic.qos.reliability == "reliable" and topic.qos.durability == "volatile" and topic.qos.depth == 10
-    msgs = list(read_messages(BAGS / name))
-    t, v = prof.played()
-    assert [m.topic for m in msgs] == [f"/{a}" for a in axes]
-    np.testing.assert_array_equal([m.timestamp_ns for m in msgs], START_NS + np.round(t * 1e9).astype(np.int64))
-    assert same_values(np.array([m.decode().data for m in msgs]), v)
 
 
 def assert_is_reference(m: object, ref: RgiReference) -> None:
