@@ -67,6 +67,7 @@ Run (2 free cores make the figures meaningful; they are noisy on a shared machin
     source scripts/ros_env.sh && .venv/bin/python bench/bench_node.py             # 10-25 minutes
 (the full run's RSS phase alone is 2 x 100,000 updates at the rate held: 200 s at 1000 Hz, 1000 s at 200 Hz).
 ``--grid FILE`` reuses a grid (default: built like scripts/demo.sh into a temporary folder);
+``--baseline-src DIR`` also measures the node of another checkout (before/after a change, in one run);
 ``--domain-id N`` picks the ROS domain (default: one claimed through tests/ros/rosenv.py).
 """
 
@@ -95,7 +96,10 @@ sys.path.insert(0, str(ROOT / "tests" / "ros"))
 import rosenv  # noqa: E402
 
 PYTHON = str(rosenv.VENV_PYTHON)
-TOPICS = {"node": ("mach", "lpv/model"), "echo": ("bench_echo/mach", "bench_echo/model")}
+TOPICS = {"node": ("mach", "lpv/model"), "echo": ("bench_echo/mach", "bench_echo/model"),
+          "base": ("bench_base/mach", "bench_base/lpv/model")}
+BASE_NS = "/bench_base"  # the namespace of the --baseline-src node
+ALTITUDE = {"node": "altitude", "base": "bench_base/altitude"}  # the nodes' altitude topics (2-D grids)
 NODE_QOS_DEPTH = 10  # the node's qos_depth default; the echo uses the same
 INSTRUMENT_DEPTH = 1000  # publisher and subscriber of the benchmark: deep enough never to drop
 STARTUP_TIMEOUT = 60.0
@@ -179,7 +183,7 @@ def _wait_matched(counts: list[Any], what: str) -> None:
         time.sleep(0.02)
 
 
-def role_pub(altitude: float | None) -> int:
+def role_pub(altitude: float | None, targets: list[str]) -> int:
     """Publisher: on ``run TARGET RATE N LO HI PATH`` sends N distinct Mach values in (LO, HI) at RATE Hz.
 
     With ``altitude`` (a Mach x altitude grid), it first sends that altitude on the node's
@@ -192,13 +196,14 @@ def role_pub(altitude: float | None) -> int:
 
     rclpy.init()
     node = rclpy.create_node("bench_pub")
-    pubs = {t: node.create_publisher(Float64, topics[0], _qos(INSTRUMENT_DEPTH)) for t, topics in TOPICS.items()}
+    pubs = {t: node.create_publisher(Float64, TOPICS[t][0], _qos(INSTRUMENT_DEPTH)) for t in targets}
     _wait_matched([p.get_subscription_count for p in pubs.values()], "the targets' subscriptions")
     if altitude is not None:
-        alt = node.create_publisher(Float64, "altitude", _qos(INSTRUMENT_DEPTH))
-        _wait_matched([alt.get_subscription_count], "the node's altitude subscription")
+        alts = [node.create_publisher(Float64, ALTITUDE[t], _qos(INSTRUMENT_DEPTH)) for t in targets if t in ALTITUDE]
+        _wait_matched([alt.get_subscription_count for alt in alts], "the nodes' altitude subscriptions")
         for _ in range(10):
-            alt.publish(Float64(data=altitude))
+            for alt in alts:
+                alt.publish(Float64(data=altitude))
             time.sleep(0.05)
     print("ready", flush=True)
     for line in sys.stdin:
@@ -241,7 +246,7 @@ def _cdr_mach(data: bytes) -> float:
     return float(struct.unpack_from(fmt + "d", data, 4 + off)[0])
 
 
-def role_sub() -> int:
+def role_sub(targets: list[str]) -> int:
     """Subscriber: records (receive time, mach) per model; ``count T`` / ``dump T PATH`` on stdin."""
     import rclpy
 
@@ -249,9 +254,10 @@ def role_sub() -> int:
 
     rclpy.init()
     node = rclpy.create_node("bench_sub")
-    received: dict[str, list[tuple[int, int, float]]] = {t: [] for t in TOPICS}
+    received: dict[str, list[tuple[int, int, float]]] = {t: [] for t in targets}
     subs = []
-    for target, (_, topic_out) in TOPICS.items():
+    for target in targets:
+        topic_out = TOPICS[target][1]
         def on_model(data: bytes, info: dict[str, int], target: str = target) -> None:
             # info: the MessageInfo; received_timestamp is the system-clock time at which the
             # sample reached this process's DDS reader (rmw_fastrtps: the sample's reception time).
@@ -373,7 +379,7 @@ class Phase:
 
 
 class Bench:
-    def __init__(self, grid: Path, env: dict[str, str], tmp: Path, spin: str) -> None:
+    def __init__(self, grid: Path, env: dict[str, str], tmp: Path, spin: str, baseline_src: Path | None = None) -> None:
         from lpv_model_server.io import load_grid
 
         loaded = load_grid(grid)
@@ -381,19 +387,29 @@ class Bench:
         altitude = ["--altitude", repr(0.5 * sum(others[0]))] if others else []
         self.tmp = tmp
         me = str(Path(__file__).resolve())
+
+        def node(ns: str, node_env: dict[str, str], log: str) -> Child:
+            # lpv/model keeps only the latest model (keep-last 1) by default, so a subscriber that
+            # falls behind at kHz rates loses models by design; the bench counts models back, so it
+            # gives the history the node had before (10), as the echo has.
+            return Child([PYTHON, "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}",
+                          "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}",
+                          "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10", *(["-r", f"__ns:={ns}"] if ns
+                                                                                        else [])],
+                         node_env, tmp / log, pipes=False)
+
         self.targets = {
-            "node": Child([PYTHON, "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}",
-                           "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}",
-                           # lpv/model keeps only the latest model (keep-last 1) by default, so a subscriber
-                           # that falls behind at kHz rates loses models by design; the bench counts models
-                           # back, so it gives the history the node had before (10), as the echo has.
-                           "-p", "qos_overrides./lpv/model.publisher.depth:=10"], env, tmp / "node.log",
-                          pipes=False),
+            "node": node("", env, "node.log"),
             "echo": Child([PYTHON, me, "--role", "echo", "--grid", str(grid), "--spin", spin], env,
                           tmp / "echo.log", pipes=False),
         }
-        self.sub = Child([PYTHON, me, "--role", "sub"], env, tmp / "sub.log", pipes=True)
-        self.pub = Child([PYTHON, me, "--role", "pub", *altitude], env, tmp / "pub.log", pipes=True)
+        if baseline_src is not None:
+            # The node of another source tree (its package first on the path), in a namespace of its own.
+            path = os.pathsep.join([str(baseline_src / "lpv_model_server"), env.get("PYTHONPATH", "")]).rstrip(":")
+            self.targets["base"] = node(BASE_NS, {**env, "PYTHONPATH": path}, "base.log")
+        names = ["--targets", ",".join(self.targets)]
+        self.sub = Child([PYTHON, me, "--role", "sub", *names], env, tmp / "sub.log", pipes=True)
+        self.pub = Child([PYTHON, me, "--role", "pub", *altitude, *names], env, tmp / "pub.log", pipes=True)
         for child in (self.sub, self.pub):
             if child.expect(STARTUP_TIMEOUT) != "ready":
                 raise SystemExit(f"bench: {child.proc.args} did not come up")
@@ -481,7 +497,8 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
         (lo, hi), *others = grid.bounds
         fixed = tuple(0.5 * (a + b) for a, b in others)  # the other axes (altitude) at mid-envelope
         if others:
-            node.axis_callbacks["altitude"](serialize_message(Float64(data=fixed[0])))
+            node.axis_callbacks["altitude"](serialize_message(Float64(data=fixed[0])),
+                                            {"received_timestamp": time.time_ns()})
         values = lo + (hi - lo) * (np.arange(2 * n) + 1.0) / (2 * n + 1.0)
         inputs = [serialize_message(Float64(data=float(v))) for v in values[1::2]]
         out = {k: np.empty(n) for k in ("update", "mode_summary", "encode", "compute", "callback")}
@@ -529,12 +546,13 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
 
 
 def build_grid(tmp: Path, preset: str = "gtm-like") -> Path:
-    """The grid of scripts/demo.sh's settings from ``preset`` (gtm-like-envelope: Mach x altitude)."""
+    """The grid of scripts/demo.sh's settings from ``preset`` (gtm-like-envelope: Mach x altitude, built
+    with ``--allow-inconsistent``: its lag modes' inconsistent faces, the README's known limit)."""
     lpv = str(ROOT / ".venv" / "bin" / "lpv-grid")
     models, grid = tmp / "models.npz", tmp / "grid.npz"
     for cmd in (["generate", "--preset", preset, "-o", str(models)],
                 ["build", str(models), "--norm", "h2", "--delta", "20", "--criterion", "optimal", "--modes", "6",
-                 "-o", str(grid)]):
+                 "-o", str(grid), *(["--allow-inconsistent"] if preset == "gtm-like-envelope" else [])]):
         subprocess.run([lpv, *cmd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
     return grid
 
@@ -556,12 +574,12 @@ def verdict(ok: bool) -> str:
 
 
 def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str, np.ndarray], window: float,
-           rss_rate: float) -> None:
+           rss_rate: float, baseline: str = "") -> None:
     print(f"\nrate sweep (each window {window:g} s; held = rate achieved, >= 99 % back, no latency growth):")
     print(f"{'target':6} {'rate Hz':>8} {'sent Hz':>8} {'back %':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} "
           f"{'growth':>7} {'CPU %':>6}  held")
     for rate in sorted({p.rate for ps in sweep.values() for p in ps}):
-        for target in ("node", "echo"):
+        for target in sweep:
             for p in sweep[target]:
                 if p.rate == rate:
                     print(f"{target:6} {rate:8.0f} {p.send_rate:8.1f} {100 * p.received / p.n:7.2f} {p.pct(50):7.3f} "
@@ -609,6 +627,23 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
                        ("callback, 10 ms idle before each", "  the same, 10 ms idle before each"),
                        *((k, k) for k in comp if k.startswith("timer "))):
         print(f"  {label:34} p50 {np.median(comp[key]):7.4f}   p99 {np.percentile(comp[key], 99):7.4f}")
+    held_1k = {t: next((p for p in sweep[t] if p.rate == 1000), None) for t in sweep}
+    if any(p is not None for p in held_1k.values()):
+        print("\n1 kHz hold (a whole window at 1000 Hz input): " + ", ".join(
+            f"{t} {'held' if p.held else 'NOT held'} ({100 * p.received / p.n:.2f} % back, sent {p.send_rate:.0f} Hz, "
+            f"p99 {p.pct(99):.2f} ms)" if p is not None else f"{t} not measured (a lower rate not held)"
+            for t, p in held_1k.items()))
+    if "base" in sweep:
+        base = at100("base")
+        print(f"\nnode vs base (the node of {baseline}, same windows, alternating):")
+        print(f"{'':34} {'node':>9} {'base':>9} {'node/base':>9}")
+        for name, a, b in (("latency p50 @100 Hz (ms)", node.pct(50), base.pct(50)),
+                           ("latency p99 @100 Hz (ms)", node.pct(99), base.pct(99)),
+                           ("  to the reader: p50 (ms)", node.pct(50, reader=True), base.pct(50, reader=True)),
+                           ("  to the reader: p99 (ms)", node.pct(99, reader=True), base.pct(99, reader=True)),
+                           ("CPU share @100 Hz (% core)", node.cpu_pct, base.cpu_pct),
+                           ("highest rate held (Hz)", highest("node"), highest("base"))):
+            print(f"{name:34} {a:9.3f} {b:9.3f} {a / b if b else float('nan'):9.2f}")
     share = c50 / node.pct(50)
     print(f"  compute p50 / node latency p50 @100 Hz = {100 * share:.1f} %   (goal < 10 %)  {verdict(share < 0.1)}")
     print(f"  node p50 - echo p50 @100 Hz = {node.pct(50) - echo.pct(50):.3f} ms (the node's added latency)")
@@ -617,6 +652,7 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--role", choices=("echo", "pub", "sub"), help=argparse.SUPPRESS)
+    ap.add_argument("--targets", default="node,echo", help=argparse.SUPPRESS)
     ap.add_argument("--quick", action="store_true", help="3 s windows, 10,000 updates for RSS")
     ap.add_argument("--grid", type=Path, help="grid file (default: built like scripts/demo.sh)")
     ap.add_argument("--grid-2d", action="store_true", help="the default grid's settings on the Mach x altitude "
@@ -631,6 +667,10 @@ def main() -> int:
                     help="hold a PM QoS CPU-latency request of US microseconds (/dev/cpu_dma_latency, needs root) "
                          "for the whole run: idle cores then stay in shallow idle states, as on a tuned real-time "
                          "target; applies to every process of the machine, node and echo alike")
+    ap.add_argument("--baseline-src", type=Path, metavar="DIR",
+                    help="also measure the node of the source tree DIR (a checkout of this repository, e.g. `git "
+                         "worktree add /tmp/main main`: its lpv_model_server package first on the path) in the same "
+                         "windows, alternating with node and echo: before/after figures of one run")
     ap.add_argument("--spin", choices=("wait", "busy"), default="wait",
                     help="executor mode of node and echo alike (the node's spin_mode parameter): wait blocks "
                          "in the middleware between inputs, busy polls (a whole core each)")
@@ -638,9 +678,9 @@ def main() -> int:
     if args.role == "echo":
         return role_echo(str(args.grid), args.spin == "busy")
     if args.role == "pub":
-        return role_pub(args.altitude)
+        return role_pub(args.altitude, args.targets.split(","))
     if args.role == "sub":
-        return role_sub()
+        return role_sub(args.targets.split(","))
     problems = rosenv.missing()
     if problems:
         print("bench: run it after `source scripts/ros_env.sh`: " + "; ".join(problems), file=sys.stderr)
@@ -661,13 +701,14 @@ def main() -> int:
               f"{'not requested' if qos_fd is None else f'{args.cpu_latency_us} us (held)'}, "
               f"spin {args.spin} (node and echo)", flush=True)
         comp = measure_compute(grid, domain, 2000 if args.quick else 20000)
-        bench = Bench(grid, env, tmp, args.spin)
+        bench = Bench(grid, env, tmp, args.spin, args.baseline_src)
         try:
-            for target in ("node", "echo"):  # warm-up (first messages allocate, JIT-free but cache-cold)
+            names = list(bench.targets)
+            for target in names:  # warm-up (first messages allocate, JIT-free but cache-cold)
                 bench.run(target, 100.0, 200)
-            sweep: dict[str, list[Phase]] = {"node": [], "echo": []}
+            sweep: dict[str, list[Phase]] = {t: [] for t in names}
             for k, rate in enumerate(sorted(rates)):
-                order = ("node", "echo") if k % 2 == 0 else ("echo", "node")
+                order = names[k % len(names):] + names[:k % len(names)]  # each target first in turn
                 for target in order:
                     if sweep[target] and not sweep[target][-1].held:
                         continue
@@ -685,7 +726,7 @@ def main() -> int:
                       f"({p.received} back)", flush=True)
         finally:
             bench.stop()
-        report(sweep, rss, comp, window, rss_rate)
+        report(sweep, rss, comp, window, rss_rate, str(args.baseline_src or ""))
     print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
     return 0
 
