@@ -133,12 +133,25 @@ def model_subscribers(diagnostics: Sequence[DiagnosticArray]) -> int:
     publisher may not yet have matched the test's subscription, and a model published then is lost
     (the topic is volatile).  The node sends a diagnostic on each match, with this count.
     """
+    return int(_latest_value(diagnostics, "model_subscribers") or -1)
+
+
+def input_publishers(diagnostics: Sequence[DiagnosticArray], axis: str = "mach") -> int:
+    """The node's count of publishers matched on its ``axis`` input in the latest of its diagnostics
+    (-1 before any): the node's side of the match, after which a sample the test sends is taken
+    (before it, a sample that reached the node's reader is dropped or, reliable, comes late)."""
+    value = _latest_value(diagnostics, "input_publishers")
+    counts = dict(item.split("=") for item in value.split(",")) if value else {}
+    return int(counts.get(axis, -1))
+
+
+def _latest_value(diagnostics: Sequence[DiagnosticArray], key: str) -> str | None:
     for arr in reversed(diagnostics):
         for st in arr.status:
             for kv in st.values:
-                if kv.key == "model_subscribers":
-                    return int(kv.value)
-    return -1
+                if kv.key == key:
+                    return str(kv.value)
+    return None
 
 
 class NodeClient:
@@ -173,12 +186,12 @@ class NodeClient:
             self.executor.spin_once(timeout_sec=min(left, 0.05))
 
     def wait_ready(self) -> None:
-        """Until the Mach and model topics are matched on both sides (see :func:`model_subscribers`)
-        and the services are up."""
+        """Until the Mach and model topics are matched on both sides (see :func:`model_subscribers`
+        and :func:`input_publishers`) and the services are up."""
         self.wait_for(lambda: self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
                       and self.get_model_srv.service_is_ready() and self.set_params_srv.service_is_ready()
-                      and self.get_params_srv.service_is_ready() and model_subscribers(self.diagnostics) >= 1,
-                      "the node's endpoints")
+                      and self.get_params_srv.service_is_ready() and model_subscribers(self.diagnostics) >= 1
+                      and input_publishers(self.diagnostics) >= 1, "the node's endpoints")
 
     def publish(self, mach: float) -> None:
         self.pub.publish(Float64(data=float(mach)))
