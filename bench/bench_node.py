@@ -546,13 +546,12 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
 
 
 def build_grid(tmp: Path, preset: str = "gtm-like") -> Path:
-    """The grid of scripts/demo.sh's settings from ``preset`` (gtm-like-envelope: Mach x altitude, built
-    with ``--allow-inconsistent``: its lag modes' inconsistent faces, the README's known limit)."""
+    """The grid of scripts/demo.sh's settings from ``preset`` (gtm-like-envelope: Mach x altitude)."""
     lpv = str(ROOT / ".venv" / "bin" / "lpv-grid")
     models, grid = tmp / "models.npz", tmp / "grid.npz"
     for cmd in (["generate", "--preset", preset, "-o", str(models)],
                 ["build", str(models), "--norm", "h2", "--delta", "20", "--criterion", "optimal", "--modes", "6",
-                 "-o", str(grid), *(["--allow-inconsistent"] if preset == "gtm-like-envelope" else [])]):
+                 "-o", str(grid)]):
         subprocess.run([lpv, *cmd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
     return grid
 

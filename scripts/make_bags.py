@@ -39,10 +39,9 @@ ROOT = Path(__file__).resolve().parents[1]
 NODE_BAG_PARAMS = {"deadband": 0.005, "response_rate_hz": 1.0, "response_horizon": 2.0, "response_dt": 0.01,
                    "excitation": "gust", "qos_depth": 1000}
 #: How the grid of ``node_envelope_climb`` is built: the settings of scripts/demo.sh on the
-#: gtm-like-envelope preset.  ``--allow-inconsistent``: the face check finds inconsistent faces among
-#: the real lag modes of that set (a known limit, see the README's "Known limit (lag modes)").
+#: gtm-like-envelope preset (every face of its alignment consistent: real modes matched by order).
 ENVELOPE_GRID = ("lpv-grid generate --preset gtm-like-envelope -o envelope.npz && lpv-grid build envelope.npz "
-                 "--norm h2 --delta 20 --criterion optimal --modes 6 --allow-inconsistent -o grid2d.npz")
+                 "--norm h2 --delta 20 --criterion optimal --modes 6 -o grid2d.npz")
 
 
 @contextmanager

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 41855076138
+    nanoseconds: 41094199281
   files:
   - duration:
-      nanoseconds: 41855076138
-    message_count: 4190
+      nanoseconds: 41094199281
+    message_count: 4193
     path: node_accel_climb.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797598489268787388
-  message_count: 4190
+      nanoseconds_since_epoch: 1797602229532756316
+  message_count: 4193
   relative_file_paths:
   - node_accel_climb.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797598489268787388
+    nanoseconds_since_epoch: 1797602229532756316
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 4000
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: lpv_msgs/msg/WingTipResponse
       type_description_hash: 
         RIHS01_1e2212f92dce72b7b113010bb13051a2b301e67dd8966ffc2ad90d073a6ed543
-  - message_count: 75
+  - message_count: 78
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 41145394526
+    nanoseconds: 42892187630
   files:
   - duration:
-      nanoseconds: 41145394526
-    message_count: 4163
+      nanoseconds: 42892187630
+    message_count: 4167
     path: node_envelope_climb.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797598114766161305
-  message_count: 4163
+      nanoseconds_since_epoch: 1797602275234140050
+  message_count: 4167
   relative_file_paths:
   - node_envelope_climb.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797598114766161305
+    nanoseconds_since_epoch: 1797602275234140050
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 2000
@@ -111,7 +111,7 @@ rosbag2_bagfile_information:
       type: lpv_msgs/msg/WingTipResponse
       type_description_hash: 
         RIHS01_1e2212f92dce72b7b113010bb13051a2b301e67dd8966ffc2ad90d073a6ed543
-  - message_count: 44
+  - message_count: 48
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:

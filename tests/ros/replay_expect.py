@@ -99,12 +99,13 @@ class RgiReference:
         return out
 
     def unstable(self, point: Sequence[float]) -> tuple[str, ...]:
-        """Modes with an eigenvalue of positive real part (numpy.linalg.eigvals of each block)."""
+        """Modes with an eigenvalue of positive real part (numpy.linalg.eigvals of each block), by the
+        names the grid file gives them (:attr:`.LpvGrid.mode_labels`, what the node publishes)."""
         a = self.matrices(point, ("a",))["a"]
         names, o = [], 0
-        for mode in self.grid.modes:
+        for mode, label in zip(self.grid.modes, self.grid.mode_labels, strict=True):
             if np.linalg.eigvals(a[o:o + mode.size, o:o + mode.size]).real.max() > 0:
-                names.append(mode.name)
+                names.append(label)
             o += mode.size
         return tuple(names)
 

@@ -1,8 +1,8 @@
 """The Mach x altitude bags of bags/ replayed through the running node on a gtm-like-envelope grid.
 
 As tests/ros/test_bag_replay.py does for the Mach bags: the node runs as its own process on a grid
-built here from the ``gtm-like-envelope`` preset (the settings of scripts/demo.sh, and
-``--allow-inconsistent``: the known limit of that set's lag modes, see scripts/make_bags.py),
+built here from the ``gtm-like-envelope`` preset (the settings of scripts/demo.sh, see
+scripts/make_bags.py),
 ``lpv-bag play`` publishes both input topics of the bag (``/mach`` and ``/altitude``), and the outputs
 are recorded into a real bag (that the committed input bags are their profiles is checked in
 tests/ros/test_bag_replay.py).  That bag is checked against an independent derivation:
@@ -60,7 +60,7 @@ def envelope_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
     subprocess.run([str(LPV_GRID), "generate", "--preset", "gtm-like-envelope", "-o", str(out / "envelope.npz"),
                     "--quiet"], check=True)
     make_bags = (rosenv.ROOT / "scripts" / "make_bags.py").read_text()
-    settings = ["--norm", "h2", "--delta", "20", "--criterion", "optimal", "--modes", "6", "--allow-inconsistent"]
+    settings = ["--norm", "h2", "--delta", "20", "--criterion", "optimal", "--modes", "6"]
     assert " ".join(settings) in make_bags, "keep the grid in step with ENVELOPE_GRID of scripts/make_bags.py"
     subprocess.run([str(LPV_GRID), "build", str(out / "envelope.npz"), *settings, "-o", str(out / "grid2d.npz"),
                     "--quiet"], check=True)
