@@ -73,6 +73,9 @@ class Executor:
         ``progress(stage, done, total)`` after each call.
     """
 
+    #: Whether calls run in other processes (a search then computes ahead in batches: see gridding.py).
+    remote = False
+
     def __init__(self, progress: Progress = _noop) -> None:
         self.progress = progress
 
@@ -160,6 +163,8 @@ class DaskExecutor(Executor):
     progress : callable, optional
         ``progress(stage, done, total)`` as tasks finish (``total`` tasks of the stage).
     """
+
+    remote = True
 
     def __init__(self, client: Any, progress: Progress = _noop) -> None:
         super().__init__(progress)

@@ -79,7 +79,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -133,8 +133,16 @@ def interpolate_modal(first: ModalModel, second: ModalModel, t: float, *,
 def modal_difference_norm(first: ModalModel, second: ModalModel, *, metric: Metric, sigma: float,
                           tol: float = 1e-8) -> float:
     """``||G_first - G_second||`` of the aeroelastic parts (u -> y), eq. (13)/(15)."""
-    p1, g1, b1, _ = modal_poles_residues(first)
-    p2, g2, b2, _ = modal_poles_residues(second)
+    return _difference_norm(modal_poles_residues(first)[:3], modal_poles_residues(second)[:3], metric=metric,
+                            sigma=sigma, tol=tol)
+
+
+def _difference_norm(first: tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128]],
+                     second: tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128]], *,
+                     metric: Metric, sigma: float, tol: float) -> float:
+    """``||G_1 - G_2||`` from the poles ``(T,)``, output ``(T, ny)`` and input ``(T, nu)`` residues of each."""
+    p1, g1, b1 = first
+    p2, g2, b2 = second
     poles = np.concatenate([p1, p2])
     gam = np.concatenate([g1, -g2])
     bet = np.concatenate([b1, b2])
@@ -233,7 +241,47 @@ def _middle_first(i: int, k: int) -> NDArray[np.intp]:
     return j[np.argsort(np.abs(2 * j - (i + k)), kind="stable")]
 
 
-class _Interpolant:
+#: A span's record from which the admissibility at a bound is decided (see :meth:`_Interpolant.profiles`).
+Profile = tuple[Any, ...]
+
+
+def _screened_answer(profile: Profile, bound: float) -> tuple[bool, float]:
+    """``(admissible, error)`` of a screened profile ``(lower bounds, values, exact worst)`` at ``bound``."""
+    tests, values, worst = profile
+    d2 = float(bound) ** 2
+    for r, test in enumerate(tests):
+        if test > d2:
+            return False, float(np.sqrt(max(float(np.max(values[:r + 1])), 0.0)))
+    return not worst > bound, worst
+
+
+def _cumulative_answer(profile: Profile, bound: float) -> tuple[bool, float]:
+    """``(admissible, error)`` of a profile ``(start, batch maxima)`` at ``bound``: rejected at the first
+    batch that brings the running maximum above ``bound``, with that maximum; else its final value."""
+    worst, maxima = profile
+    for m in maxima:
+        worst = max(worst, m)
+        if worst > bound:
+            return False, worst
+    return True, worst
+
+
+class _Spans:
+    """What the 1-D criteria ask of the spans ``(i, k)`` of a line, a family of lines or a tensor axis."""
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:  # pragma: no cover
+        raise NotImplementedError
+
+    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:  # pragma: no cover
+        raise NotImplementedError
+
+    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
+        """Which spans have every point they answer for within ``delta``, with their worst error (admissible
+        ones; 0 without dropped points) or the largest error evaluated on them (rejected ones)."""
+        return {s: self.answer(pr, delta) for s, pr in zip(spans, self.profiles(spans, delta), strict=True)}
+
+
+class _Interpolant(_Spans):
     """Interpolation errors ``||G^j - G_interp(M_j)||`` of aligned models, batched over ``(i, j, k)``.
 
     The poles and residues of every grid point are computed once (on first use).  Those of
@@ -357,16 +405,31 @@ class _Interpolant:
         e = self(np.full(j.size, i, dtype=np.intp), j, np.full(j.size, k, dtype=np.intp))
         return {int(a): float(b) for a, b in zip(j, e, strict=True)}
 
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """Which spans have every dropped point within ``delta``, with their worst (or first failing) error.
+    def portable(self) -> _Interpolant:
+        """The same interpolant without the models (what a task on a worker needs: the per-point terms)."""
+        return self.rows(np.arange(self.par.size, dtype=np.intp))
 
-        Returns ``(admissible, error)``: the worst error of an admissible span (0 without dropped
-        points, exactly the value :meth:`span` gives), the largest error evaluated on a rejected one.
-        H2 spans are screened by :meth:`_fast` and only the values that decide are evaluated exactly.
+    def pair(self, i: int, k: int) -> float:
+        """``||G^i - G^k||`` (eq. 13 / 15) from the per-point terms: :func:`modal_difference_norm`'s value."""
+        poles, gam, bet = self.terms()
+        return _difference_norm((poles[i], gam[i], bet[i]), (poles[k], gam[k], bet[k]), metric=self.metric,
+                                sigma=self.sigma, tol=self.tol)
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+        """What :meth:`answer` needs to give :meth:`admissible`'s result at any bound up to ``bound``.
+
+        H2 (screened by :meth:`_fast`): per span the largest screened lower bound and value of each
+        batch of points, and the exact worst error unless the span was rejected; Hinf: the largest
+        exact error of each batch (:func:`_cumulative_answer`).  Batches end at the first rejection
+        at ``bound``: a smaller bound rejects at that batch or before.
         """
         if self.metric == "h2":
-            return self._admissible_screened(spans, delta)
-        return self._admissible_exact(spans, delta)
+            return self._screened_profiles(spans, bound)
+        return self._exact_profiles(spans, bound)
+
+    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+        """:meth:`admissible`'s ``(admissible, error)`` of a span at ``bound`` from its :meth:`profiles` entry."""
+        return _screened_answer(profile, bound) if self.metric == "h2" else _cumulative_answer(profile, bound)
 
     def _self_terms(self) -> tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64]]:
         """Per point: output Grams ``g^H g`` of the terms, squared H2 norms, and ``|g_a| |b_a| / sqrt(r_a)``.
@@ -444,48 +507,44 @@ class _Interpolant:
         slack[unstable] = 0.0
         return np.asarray(e2, dtype=float), np.asarray(slack, dtype=float)
 
-    def _admissible_screened(self, spans: Sequence[tuple[int, int]],
-                             delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """:meth:`admissible` with :meth:`_fast` screening, middle first in batches of 1, 2, 4, ... points.
+    def _screened_profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+        """:meth:`profiles` with :meth:`_fast` screening, middle first in batches of 1, 2, 4, ... points.
 
-        A span is rejected once a screened error is certainly above ``delta``.  When all its points
-        are screened, the points whose error might exceed ``delta`` or might be the largest are
-        evaluated exactly, so the decision and the worst error are those of exact evaluation.
+        A span is rejected once a screened error is certainly above ``bound``.  When all its points
+        are screened, the points whose error might exceed ``bound`` or might be the largest are
+        evaluated exactly (the largest is among them whatever the bound), so the decision and the
+        worst error are those of exact evaluation.
         """
-        out: dict[tuple[int, int], tuple[bool, float]] = {}
-        d2 = float(delta) ** 2
-        todo: list[tuple[tuple[int, int], NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]] = []
+        out: list[Profile] = []
+        d2 = float(bound) ** 2
+        todo: list[tuple[int, int, int, NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]] = []
         for i, k in spans:
             if k <= i + 1:
-                out[(i, k)] = (True, 0.0)
+                out.append(((), (), 0.0))
                 continue
             order = _middle_first(i, k)
             lo, size = 0, 1
             e2s: list[NDArray[np.float64]] = []
             sls: list[NDArray[np.float64]] = []
-            rejected = False
+            tests: list[float] = []
             while lo < order.size:
                 e2, sl = self._fast(i, k, order[lo:lo + size])
                 e2s.append(e2)
                 sls.append(sl)
-                if np.any(e2 - sl > d2):
-                    rejected = True
+                tests.append(float(np.fmax.reduce(e2 - sl)))  # NaN-blind, as np.any(e2 - sl > d2)
+                if tests[-1] > d2:
                     break
                 lo += size
                 size *= 2
-            if rejected:
-                e2 = np.concatenate(e2s)
-                out[(i, k)] = (False, float(np.sqrt(max(float(np.max(e2)), 0.0))))
-                continue
-            todo.append(((i, k), order, np.concatenate(e2s), np.concatenate(sls)))
-        if not todo:
-            return out
-        # Exact values where they decide: possibly above delta, or possibly the largest.
-        err, own = self._batched([(i, k, order[(e2 + sl > d2) | (e2 + sl >= np.max(e2 - sl))])
-                                  for (i, k), order, e2, sl in todo])
-        for n, (key, _order, _e2, _sl) in enumerate(todo):
-            w = float(np.max(err[own == n]))
-            out[key] = (not w > delta, w)
+            out.append((tuple(tests), tuple(float(np.max(e)) for e in e2s), None))
+            if not tests[-1] > d2:
+                todo.append((len(out) - 1, i, k, order, np.concatenate(e2s), np.concatenate(sls)))
+        if todo:
+            # Exact values where they decide: possibly above the bound, or possibly the largest.
+            err, own = self._batched([(i, k, order[(e2 + sl > d2) | (e2 + sl >= np.max(e2 - sl))])
+                                      for _, i, k, order, e2, sl in todo])
+            for n, (pos, *_rest) in enumerate(todo):
+                out[pos] = (*out[pos][:2], float(np.max(err[own == n])))
         return out
 
     def _batched(self, requests: Sequence[tuple[int, int, NDArray[np.intp]]]
@@ -501,42 +560,24 @@ class _Interpolant:
         own = np.repeat(np.arange(len(requests), dtype=np.intp), sizes)
         return self(ii, jj, kk), own
 
-    def _admissible_exact(self, spans: Sequence[tuple[int, int]],
-                          delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """:meth:`admissible` by exact evaluations only.
+    def _exact_profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+        """:meth:`profiles` by exact evaluations only.
 
         Spans are checked together, their points middle first in batches of 1, 2, 4, ... per span;
-        a span is rejected after the first batch with an error above ``delta``.  Returns
-        ``(admissible, error)``: the worst error of an admissible span (0 without dropped points),
-        the largest error evaluated on a rejected one.
+        a span's batches end after the first one with an error above ``bound``.
         """
-        out: dict[tuple[int, int], tuple[bool, float]] = {}
-        alive: list[tuple[tuple[int, int], NDArray[np.intp]]] = []
-        worst: dict[tuple[int, int], float] = {}
-        for i, k in spans:
-            if k <= i + 1:
-                out[(i, k)] = (True, 0.0)
-                continue
-            order = _middle_first(i, k)
-            alive.append(((i, k), order))
-            worst[(i, k)] = -np.inf
+        maxima: list[list[float]] = [[] for _ in spans]
+        alive = [(n, i, k, _middle_first(i, k)) for n, (i, k) in enumerate(spans) if k > i + 1]
         lo, size = 0, 1
         while alive:
-            err, own = self._batched([(i, k, order[lo:lo + size]) for (i, k), order in alive])
-            still = []
-            for n, (key, order) in enumerate(alive):
-                w = max(worst[key], float(np.max(err[own == n])))
-                worst[key] = w
-                if w > delta:
-                    out[key] = (False, w)
-                elif lo + size >= order.size:
-                    out[key] = (True, w)
-                else:
-                    still.append((key, order))
-            alive = still
+            err, own = self._batched([(i, k, order[lo:lo + size]) for _, i, k, order in alive])
+            for m, (n, _i, _k, _order) in enumerate(alive):
+                maxima[n].append(float(np.max(err[own == m])))
+            alive = [(n, i, k, order) for n, i, k, order in alive
+                     if not max(maxima[n]) > bound and lo + size < order.size]
             lo += size
             size *= 2
-        return out
+        return [(-np.inf, tuple(m)) if k > i + 1 else (0.0, ()) for (i, k), m in zip(spans, maxima, strict=True)]
 
 
 @single_blas_thread
@@ -548,8 +589,7 @@ def interpolation_errors(models: Sequence[ModalModel], i: int, k: int, *, metric
     return _Interpolant(models, metric=metric, sigma=sigma, tol=tol).span(i, k)
 
 
-def _optimal(p: int, delta: float, interp: _Interpolant | _LineFamily | _TensorSpans,
-             evaluated: dict[tuple[int, int], float]) -> list[int] | None:
+def _optimal(p: int, delta: float, interp: _Spans, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
     """Fewest retained points (shortest path over admissible spans), ties by the smaller worst error.
 
     Same result as relaxing ``best[k]`` over every ``i < k`` in increasing order with the
@@ -608,7 +648,7 @@ def _optimal(p: int, delta: float, interp: _Interpolant | _LineFamily | _TensorS
 
 
 # ------------------------------------------------------------------------------------- N-D grids
-class _LineFamily:
+class _LineFamily(_Spans):
     """Spans along one axis of an N-D grid, admissible when they are on every line of the family.
 
     A line is the sequence of points along the axis with the other indices fixed; the family holds
@@ -619,23 +659,35 @@ class _LineFamily:
     def __init__(self, lines: Sequence[_Interpolant]) -> None:
         self.lines = lines
 
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        out = {s: (True, 0.0) for s in spans}
+    def portable(self) -> _LineFamily:
+        """The same lines without their models (see :meth:`_Interpolant.portable`)."""
+        return _LineFamily([line.portable() for line in self.lines])
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+        """Per span the profiles of its lines in order, up to the first line that rejects it at ``bound``."""
+        out: dict[tuple[int, int], list[Profile]] = {s: [] for s in spans}
         todo = list(spans)
         for line in self.lines:
             if not todo:
                 break
-            res = line.admissible(todo, delta)
-            for s in todo:
-                ok, e = res[s]
-                out[s] = (out[s][0] and ok, max(out[s][1], e))
-            todo = [s for s in todo if out[s][0]]
-        return out
+            for s, pr in zip(todo, line.profiles(todo, bound), strict=True):
+                out[s].append(pr)
+            todo = [s for s in todo if line.answer(out[s][-1], bound)[0]]
+        return [tuple(out[s]) for s in spans]
+
+    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+        """Admissible on every line, with the largest error over the lines checked (up to the first rejection)."""
+        ok, worst = True, 0.0
+        for line, pr in zip(self.lines, profile, strict=False):
+            line_ok, e = line.answer(pr, bound)
+            ok, worst = ok and line_ok, max(worst, e)
+            if not line_ok:
+                break
+        return ok, worst
 
     def pair(self, i: int, k: int) -> float:
         """``max`` over the lines of ``||G^i - G^k||`` (eq. 13 / 15 on every line)."""
-        return max(modal_difference_norm(line.models[i], line.models[k], metric=line.metric, sigma=line.sigma,
-                                         tol=line.tol) for line in self.lines)
+        return max(line.pair(i, k) for line in self.lines)
 
 
 def _lines(interp: _Interpolant, grid: ParameterGrid, axis: int,
@@ -648,22 +700,22 @@ def _lines(interp: _Interpolant, grid: ParameterGrid, axis: int,
     return _LineFamily([interp.line(row, grid.values[axis]) for row in block])
 
 
-def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str) -> list[int]:
-    """The 1-D criterion on one axis, every span checked on every line of ``family``."""
+def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str, executor: Executor) -> list[int]:
+    """The 1-D criterion on one axis, every span checked on every line of ``family`` (ahead on a cluster)."""
     if p == 1:
         return [0]
     scratch: dict[tuple[int, int], float] = {}
+    checker = _ahead(family, delta, executor, p, criterion)
     if criterion == "agssd":
-        return _agssd_published(p, delta, family.pair)
+        return _agssd_published(p, delta, checker.pair)
     if criterion == "interpolation":
-        return _greedy(p, delta, family, scratch)
-    retained = _optimal(p, delta, family, scratch)
+        return _greedy(p, delta, checker, scratch)
+    retained = _optimal(p, delta, checker, scratch)
     assert retained is not None  # every span of two neighbours is admissible on lines
     return retained
 
 
-def _greedy(p: int, delta: float, interp: _Interpolant | _LineFamily,
-            evaluated: dict[tuple[int, int], float]) -> list[int]:
+def _greedy(p: int, delta: float, interp: _Spans, evaluated: dict[tuple[int, int], float]) -> list[int]:
     """The ``"interpolation"`` criterion: from each retained point, the farthest admissible span."""
     retained = [0]
     i = 0
@@ -744,7 +796,7 @@ def _tensor_errors(interp: _Interpolant, grid: ParameterGrid, retained: Sequence
     return _errors_at(interp, pts, corners, weights, executor)
 
 
-class _TensorSpans:
+class _TensorSpans(_Spans):
     """Spans along the axis ``big`` of a tensor sub-grid whose other axes keep ``others``.
 
     Span ``(i, k)`` is admissible when every point with its ``big`` index strictly between ``i``
@@ -784,25 +836,134 @@ class _TensorSpans:
         corners, weights = _cells(self.grid, self._retained(i, i), pts)
         return bool(np.all(self.interp.cell_errors(pts, corners, weights) <= delta))
 
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        out: dict[tuple[int, int], tuple[bool, float]] = {}
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+        """Per span the largest error of its middle slice and of the rest (the rest only when the middle
+        slice is within ``bound``): most inadmissible spans are rejected by the first part."""
+        out: list[Profile] = []
         for i, k in spans:
             pts = self._points(i, k)
-            worst = 0.0
-            ok = True
-            # middle slice first, then the rest: most inadmissible spans are rejected by the first batch
+            maxima: list[float] = []
             first = self.slices.shape[1] if k > i + 1 else pts.size
             for part in (pts[:first], pts[first:]):
                 if part.size == 0:
                     continue
                 corners, weights = _cells(self.grid, self._retained(i, k), part)
-                err = self.interp.cell_errors(part, corners, weights)
-                worst = max(worst, float(np.max(err)))
-                if worst > delta:
-                    ok = False
+                maxima.append(float(np.max(self.interp.cell_errors(part, corners, weights))))
+                if max(0.0, *maxima) > bound:
                     break
-            out[(i, k)] = (ok, worst)
+            out.append((0.0, tuple(maxima)))
         return out
+
+    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+        """``(admissible, error)`` at ``bound`` (:func:`_cumulative_answer`)."""
+        return _cumulative_answer(profile, bound)
+
+
+def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+    """One task of :class:`_Ahead`: the profiles of a part of the spans."""
+    return checker.profiles(spans, bound)
+
+
+def _tensor_profiles(interp: _Interpolant, grid: ParameterGrid, big: int, others: Sequence[Sequence[int]],
+                     spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+    """One task of :class:`_Ahead` on a tensor axis (the spans object built on the worker from shared parts)."""
+    return _TensorSpans(interp, grid, big, others).profiles(spans, bound)
+
+
+def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, int]]) -> list[float]:
+    """One task of :class:`_Ahead` for AGSSD: ``checker.pair(i, k)`` of a part of the pairs."""
+    return [checker.pair(i, k) for i, k in spans]
+
+
+#: Spans per stage of the ``"optimal"`` search on a cluster (a stage's tasks share them).
+SPANS_PER_STAGE = 1 << 14
+
+
+class _Ahead(_Spans):
+    """A span checker whose work runs ahead of the sequential search, in stages of tasks on a cluster.
+
+    When the search asks about a span not computed yet, a stage computes it together with those the
+    search will ask about next (``plan``): ``"all-before"`` (the ``"optimal"`` dynamic programme
+    asks, at each ``k``, about spans ``(i, k)`` for most ``i < k``): every ``(i, k')``, ``i < k'``,
+    for the next ``k'`` up to :data:`SPANS_PER_STAGE` spans; ``"extend"`` (the greedy extension and
+    AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one ``i``): ``(i, k)`` to ``(i, k + w - 1)``
+    with ``w`` twice the longest span asked about so far (at least two per part).  Profiles are
+    computed at ``delta``, the largest bound the search uses, and :meth:`answer` gives from them
+    exactly what the checker computes at the bound asked (so the search decides as in process; it
+    computes some spans it does not ask about).  ``pair`` gives AGSSD's distances instead
+    (``task`` :func:`_pair_norms`).
+
+    Parameters
+    ----------
+    checker : _Spans
+        The client's checker (its :meth:`answer` decides).
+    delta : float
+        The criterion's bound.
+    executor : Executor
+        Where the stages run (``executor.parts`` cuts a stage into tasks).
+    p : int
+        Number of indices on the axis.
+    plan : {"all-before", "extend"}
+    task : callable
+        :func:`_span_profiles`, :func:`_tensor_profiles` or :func:`_pair_norms`, called with ``spans``
+        (a part), ``bound`` (not for pairs) and ``shared``.
+    shared : dict
+        The task's other keyword arguments (the checker without its models, ...): sent to every
+        worker once.
+    """
+
+    def __init__(self, checker: _Spans, delta: float, executor: Executor, p: int, plan: str,
+                 task: Callable[..., list[Any]], shared: dict[str, Any]) -> None:
+        self.checker, self.delta, self.executor, self.p, self.plan = checker, float(delta), executor, p, plan
+        self.task, self.shared = task, shared
+        self.longest = 1
+        self.cache: dict[tuple[int, int], Any] = {}
+
+    def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+        i, k = asked[0]
+        if self.plan == "extend":
+            self.longest = max(self.longest, k - i)
+            w = max(2 * self.longest, 2 * len(self.executor.parts(self.p)))
+            keys = [(i, q) for q in range(k, min(self.p, k + w))]
+        else:
+            keys = []
+            for q in range(k, self.p):
+                keys += [(a, q) for a in range(q)]
+                if len(keys) >= SPANS_PER_STAGE:
+                    break
+        return keys + [s for s in asked if s not in set(keys)]
+
+    def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
+        if any(s not in self.cache for s in asked):
+            keys = self._keys(asked)
+            parts = self.executor.parts(len(keys))
+            bound = {} if self.task is _pair_norms else {"bound": self.delta}
+            res = self.executor.map(self.task, {"spans": [keys[s] for s in parts]}, stage="grid reduction",
+                                    **bound, **self.shared)
+            self.cache = dict(zip(keys, itertools.chain.from_iterable(res), strict=True))
+        return [self.cache[s] for s in asked]
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+        if bound > self.delta:
+            raise ValueError(f"bound {bound} above the profiles' delta {self.delta}")
+        return self._get(spans)
+
+    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+        return self.checker.answer(profile, bound)
+
+    def pair(self, i: int, k: int) -> float:
+        """AGSSD's distance ``||G^i - G^k||`` (with ``task`` :func:`_pair_norms`)."""
+        return float(self._get([(i, k)])[0])
+
+
+def _ahead(checker: _Interpolant | _LineFamily, delta: float, executor: Executor, p: int,
+           criterion: str) -> _Interpolant | _LineFamily | _Ahead:
+    """``checker`` itself in process; on a cluster an :class:`_Ahead` for the criterion's search."""
+    if not executor.remote:
+        return checker
+    task = _pair_norms if criterion == "agssd" else _span_profiles
+    return _Ahead(checker, delta, executor, p, "all-before" if criterion == "optimal" else "extend", task,
+                  {"checker": checker.portable()})
 
 
 #: Largest number of sub-grids of the smaller axes that ``"optimal"`` enumerates on an N-D grid.
@@ -836,7 +997,7 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
     ends = [[0, n - 1] if n > 1 else [0] for n in shape]
     lower = []
     for a in range(grid.ndim):
-        corner_lines = _lines(interp, grid, a, ends)
+        corner_lines = _ahead(_lines(interp, grid, a, ends), delta, executor, shape[a], "optimal")
         scratch: dict[tuple[int, int], float] = {}
         best_line = _optimal(shape[a], delta, corner_lines, scratch) if shape[a] > 1 else [0]
         assert best_line is not None
@@ -849,6 +1010,7 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
                         f"{max_enumeration}); use criterion 'interpolation', or a larger max_enumeration")
     choices.sort(key=lambda c: math.prod(len(s) for a, s in enumerate(c) if a != big))
     best: tuple[int, float, list[list[int]]] | None = None
+    shared = {"interp": interp.portable(), "grid": grid, "big": big} if executor.remote else {}
     for others in choices:
         size = math.prod(len(s) for a, s in enumerate(others) if a != big)
         if best is not None and lower[big] * size > best[0]:
@@ -857,7 +1019,9 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
         if not spans.node_ok(0, delta):
             continue
         scratch = {}
-        path = _optimal(shape[big], delta, spans, scratch)
+        checker: _Spans = _Ahead(spans, delta, executor, shape[big], "all-before", _tensor_profiles,
+                                 {**shared, "others": others}) if executor.remote else spans
+        path = _optimal(shape[big], delta, checker, scratch)
         if path is None:
             continue
         retained = [list(o) for o in others]
@@ -906,7 +1070,7 @@ def _reduce_tensor(models: Sequence[ModalModel], grid: ParameterGrid, *, delta: 
     if criterion == "optimal":
         retained = _optimal_tensor(interp, grid, float(delta), max_enumeration, executor)
         return retained, _tensor_errors(interp, grid, retained, executor)
-    retained = [_axis_criterion(_lines(interp, grid, a), n, float(delta), criterion)
+    retained = [_axis_criterion(_lines(interp, grid, a), n, float(delta), criterion, executor)
                 for a, n in enumerate(grid.shape)]
     if criterion == "interpolation":
         return _refine(interp, grid, retained, float(delta), executor)
@@ -974,18 +1138,19 @@ def agssd(aligned: AlignmentResult | Sequence[ModalModel], *, delta: float, metr
     evaluated: dict[tuple[int, int], float] = {}
     interp = _Interpolant(models, metric=metric, sigma=sig, tol=tol)
 
+    checker = _ahead(interp, delta, executor, p, criterion)
     if p == 1:
         retained = [0]
     elif criterion == "agssd":
         def pair(i: int, k: int) -> float:
             if (i, k) not in evaluated:
-                evaluated[(i, k)] = modal_difference_norm(models[i], models[k], metric=metric, sigma=sig, tol=tol)
+                evaluated[(i, k)] = checker.pair(i, k)
             return evaluated[(i, k)]
         retained = _agssd_published(p, float(delta), pair)
     elif criterion == "interpolation":
-        retained = _greedy(p, delta, interp, evaluated)
+        retained = _greedy(p, delta, checker, evaluated)
     else:
-        path = _optimal(p, delta, interp, evaluated)
+        path = _optimal(p, delta, checker, evaluated)
         assert path is not None  # a span of two neighbours drops nothing: every point is reachable
         retained = path
     spans = [(i, k) for i, k in itertools.pairwise(retained) if k > i + 1]

@@ -102,6 +102,10 @@ class ParameterGrid:
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"ParameterGrid is immutable; cannot set {name!r}")
 
+    def __reduce__(self) -> tuple[type[ParameterGrid], tuple[dict[str, FloatArray]]]:
+        """Pickled as its axes (rebuilt by the constructor: the slots are immutable), e.g. for a Dask worker."""
+        return ParameterGrid, (dict(zip(self.names, self.values, strict=True)),)
+
     def __repr__(self) -> str:
         axes = ", ".join(f"{n}: {v.size} from {v[0]:g} to {v[-1]:g}" for n, v in zip(self.names, self.values,
                                                                                         strict=True))

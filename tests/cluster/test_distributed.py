@@ -264,3 +264,58 @@ def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None
     msg = str(err.value)
     assert f"lpv_model_server 0.0.1 (client {lpv_model_server.__version__})" in msg
     assert "control missing" in msg and "worker tcp://127.0.0.1:" in msg and "\n" not in msg
+
+
+@pytest.fixture(scope="module")
+def local_pair() -> Iterator[tuple[Executor, list[tuple[str, int, int]]]]:
+    """A local cluster of two worker processes, and the progress calls of its executor."""
+    calls: list[tuple[str, int, int]] = []
+    with open_executor(workers=2, progress=lambda stage, done, total: calls.append((stage, done, total))) as ex:
+        yield ex, calls
+
+
+def _same_reduction(got: GridReduction, ref: GridReduction) -> None:
+    assert got.retained == ref.retained and got.retained_axes == ref.retained_axes
+    assert got.max_error_point == ref.max_error_point
+    for a, b in ((got.dropped_errors, ref.dropped_errors), (got.evaluated, ref.evaluated)):
+        assert a.keys() == b.keys()
+        assert all(a[key] == pytest.approx(b[key], rel=1e-12, abs=0) for key in b)
+
+
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+def test_grid_reduction_search_on_workers_equals_in_process(local_pair: tuple[Executor, list[tuple[str, int, int]]],
+                                                            criterion: str, metric: str, smooth_set,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    # The search's span profiles (or AGSSD's distances) run as tasks, in stages small enough here that the
+    # optimal search needs several; the client's search must decide exactly as in process.
+    from lpv_model_server import gridding
+
+    monkeypatch.setattr(gridding, "SPANS_PER_STAGE", 60)
+    ex, calls = local_pair
+    ms, _ = smooth_set(p=40, m=4, unstable_mode=True)
+    aligned = _in_process(align_modes, ms, metric=metric)
+    delta = {("h2", "agssd"): 2.0, ("hinf", "agssd"): 1.0}.get((metric, criterion), 0.1)  # 25, 31 or 6 points
+    ref = _in_process(agssd, aligned, delta=delta, metric=metric, criterion=criterion)
+    calls.clear()
+    got = agssd(aligned, delta=delta, metric=metric, criterion=criterion, executor=ex)
+    _same_reduction(got, ref)
+    assert 2 < len(ref.retained) < len(ms) - 5 and ref.evaluated  # a search that had something to decide
+    stages = [total for stage, done, total in calls if stage == "grid reduction" and done == total]
+    assert len(stages) >= (3 if criterion == "optimal" else 2)  # several stages of tasks, not one
+
+
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+def test_nd_grid_reduction_search_on_workers_equals_in_process(
+        local_pair: tuple[Executor, list[tuple[str, int, int]]], criterion: str) -> None:
+    # 2-D: the per-line criteria on both axes, the refinement's cells, the optimal tensor search's spans.
+    ms = modal_set({"mach": np.linspace(0.5, 0.9, 9).tolist(), "alt": [0.0, 2e3, 4e3, 6e3, 8e3]})
+    ex, calls = local_pair
+    aligned = _in_process(align_modes, ms, metric="h2")
+    delta = 4.0 if criterion == "agssd" else 0.02  # a neighbour distance, an interpolation error
+    ref = _in_process(agssd, aligned, delta=delta, criterion=criterion)
+    calls.clear()
+    got = agssd(aligned, delta=delta, criterion=criterion, executor=ex)
+    _same_reduction(got, ref)
+    assert any(len(r) < n for r, n in zip(ref.retained_axes, ms.grid.shape, strict=True)) and ref.dropped_errors
+    assert any(stage == "grid reduction" for stage, _, _ in calls)
