@@ -28,15 +28,19 @@ optional ``dask`` extra of the package.
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import itertools
 import logging
+import os
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import CancelledError
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from .errors import LpvError
+
+if TYPE_CHECKING:
+    from .model import ModelSet, StateSpaceModel
 
 __all__ = ["CONNECT_TIMEOUT_S", "IN_PROCESS", "ClusterError", "DaskExecutor", "Executor", "open_executor",
            "worker_versions"]
@@ -78,6 +82,10 @@ class Executor:
 
     def __init__(self, progress: Progress = _noop) -> None:
         self.progress = progress
+
+    def read_models(self, models: ModelSet, path: str) -> bool:
+        """Let the workers read ``models`` (loaded from the file ``path``) from that file: no-op in process."""
+        return False
 
     def parts(self, total: int) -> list[slice]:
         """How to cut ``total`` vectorised evaluations into calls of :meth:`map`: here one call for all."""
@@ -132,18 +140,69 @@ def _objects(calls: Sequence[Mapping[str, Any]]) -> list[Any]:
 
 
 def _decode(arg: Sequence[Any]) -> Any:
-    """An argument of :func:`_run_batch`: ``["v", value]``, ``["r", [container, index]]`` or ``["l", [args]]``."""
+    """An argument of :func:`_run_batch`: ``["v", value]``, ``["r", [container, index]]``, ``["l", [args]]``
+    or ``["f", [path, digest, point]]`` (a model of the model-set file ``path``, :func:`_file_model`)."""
     tag, body = arg
     if tag == "r":
         return body[0][body[1]]
     if tag == "l":
         return [_decode(a) for a in body]
+    if tag == "f":
+        return _file_model(*body)
     return body
 
 
+#: Model sets this worker read from files: (path, digest) -> the set.  One entry per build input.
+_FILES: dict[tuple[str, str], ModelSet] = {}
+
+
+def _read_set(path: str, digest: str) -> ModelSet | str:
+    """The model set in ``path`` if its :func:`~.io.model_set_hash` is ``digest``, else why not (a sentence)."""
+    from .errors import ModelFileError
+    from .io import load_model_set, model_set_hash
+
+    if (path, digest) not in _FILES:
+        try:
+            ms = load_model_set(path)
+        except (ModelFileError, OSError) as exc:
+            return f"cannot read {path}: {str(exc).splitlines()[0]}"
+        theirs = model_set_hash(ms)
+        if theirs != digest:
+            return f"{path} holds another model set than the client's (hash {theirs[:12]}, client {digest[:12]})"
+        _FILES.clear()  # the previous build's input
+        _FILES[(path, digest)] = ms
+    return _FILES[(path, digest)]
+
+
+def _probe_file(path: str, digest: str) -> str:
+    """Run on every worker by :meth:`DaskExecutor.read_models`: ``""`` when it can read the set, else why not."""
+    found = _read_set(path, digest)
+    return found if isinstance(found, str) else ""
+
+
+def _file_model(path: str, digest: str, point: int) -> StateSpaceModel:
+    """Model ``point`` of the model-set file ``path`` as this worker reads it (once per file)."""
+    found = _read_set(path, digest)
+    if isinstance(found, str):
+        from distributed import get_worker
+
+        raise ClusterError(f"worker {get_worker().address} (joined after the build started) {found}")
+    return found.models[point]
+
+
 def _run_batch(fn: Callable[..., R], calls: Sequence[Mapping[str, Sequence[Any]]],
-               constants: Mapping[str, Any]) -> list[R]:
-    """The body of one task: ``fn`` on each call of a batch (arguments as :func:`_decode` reads them)."""
+               constants: Mapping[str, Any], versions: Mapping[str, str]) -> list[R]:
+    """The body of one task: ``fn`` on each call of a batch (arguments as :func:`_decode` reads them).
+
+    First the worker's package versions are compared with the client's ``versions`` (a worker that
+    joined after the check of :func:`open_executor`): a difference raises :class:`ClusterError`.
+    """
+    problems = _differences(_own_versions(), versions)
+    if problems:
+        from distributed import get_worker
+
+        raise ClusterError(f"worker {get_worker().address} (joined after the build started) has "
+                           f"{'; '.join(problems)}; every worker needs the client's versions")
     return [fn(**{name: _decode(arg) for name, arg in call.items()}, **constants) for call in calls]
 
 
@@ -175,6 +234,34 @@ class DaskExecutor(Executor):
         self._constants: dict[int, tuple[Any, Any]] = {}
         #: Tasks submitted again because their inputs were lost with a worker.
         self.resubmitted = 0
+        #: Argument objects scattered from the client (not read by the workers from a file).
+        self.scattered = 0
+        # What every task checks its worker against (workers may join at any time).
+        self._versions = _own_versions()
+        # id(model) -> (model, [path, digest, point]): models the workers read from a file.
+        self._files: dict[int, tuple[Any, list[Any]]] = {}
+        #: Why the workers do not read the models from the file (:meth:`read_models`), one line per worker.
+        self.file_problems: list[str] = []
+
+    def read_models(self, models: ModelSet, path: str) -> bool:
+        """Let the workers read ``models`` from the model-set file ``path`` (their ``load_model_set``).
+
+        Every worker must read a set with the client's :func:`~.io.model_set_hash` there (checked now,
+        on each worker; a worker that joins later and cannot raises :class:`ClusterError` naming it and
+        the file).  Then a task gets ``(path, hash, point)`` instead of the model; each worker reads the
+        file once.  Returns whether that is so; otherwise the models are scattered from here.
+        """
+        from .io import model_set_hash
+
+        digest = model_set_hash(models)
+        where = os.path.abspath(path)
+        answers: dict[str, str] = self.client.run(_probe_file, where, digest)
+        self.file_problems = sorted(f"worker {addr}: {why}" for addr, why in answers.items() if why)
+        if self.file_problems:
+            return False
+        for n, model in enumerate(models.models):
+            self._files[id(model)] = (model, [where, digest, n])
+        return True
 
     @staticmethod
     def _is_shared(value: Any) -> bool:
@@ -186,9 +273,10 @@ class DaskExecutor(Executor):
         """Scatter the objects of ``values`` the cluster does not hold yet, ``size`` to a list."""
         new: dict[int, Any] = {}
         for v in values:
-            if self._is_shared(v) and id(v) not in self._refs:
+            if self._is_shared(v) and id(v) not in self._refs and id(v) not in self._files:
                 new[id(v)] = v
         objs = list(new.values())
+        self.scattered += len(objs)
         batches = [objs[lo:lo + size] for lo in range(0, len(objs), size)]
         if not batches:
             return
@@ -207,6 +295,8 @@ class DaskExecutor(Executor):
     def _encode(self, value: Any) -> list[Any]:
         if isinstance(value, list):
             return ["l", [self._encode(v) for v in value]]
+        if id(value) in self._files:
+            return ["f", self._files[id(value)][1]]
         if self._is_shared(value):
             _, fut, pos = self._refs[id(value)]
             return ["r", [fut, pos]]
@@ -238,7 +328,8 @@ class DaskExecutor(Executor):
 
         def submit(b: int, attempt: int) -> Any:
             encoded = [{name: self._encode(v) for name, v in calls[n].items()} for n in batches[b]]
-            fut = self.client.submit(_run_batch, fn, encoded, consts, key=f"{tag}-{b}-{attempt}", pure=False)
+            fut = self.client.submit(_run_batch, fn, encoded, consts, self._versions, key=f"{tag}-{b}-{attempt}",
+                                     pure=False)
             index[fut.key] = (b, attempt)
             return fut
 
@@ -258,16 +349,18 @@ class DaskExecutor(Executor):
                 done += 1
                 self.progress(stage, done, len(batches))
                 continue
-            if isinstance(value, KilledWorker):
-                raise ClusterError(f"{stage}: task {b} of {len(batches)} was running on {MAX_RESUBMITS} workers "
-                                   f"that died ({value})") from None
-            if fut.status == "error" and not isinstance(value, CancelledError):
-                raise value  # the function's own exception, as it is
+            if fut.status == "error":  # value: (type, exception, traceback)
+                exc = value[1]
+                if isinstance(exc, KilledWorker):
+                    raise ClusterError(f"{stage}: task {b} of {len(batches)} was running on workers that died "
+                                       f"({exc})") from None
+                raise exc.with_traceback(value[2])  # the function's own exception, as it is
             # Cancelled: an input of the task was lost with a worker.
             if attempt >= MAX_RESUBMITS:
                 raise ClusterError(f"{stage}: task {b} of {len(batches)} lost its inputs {attempt + 1} times "
                                    "(workers leaving the cluster)")
-            lost = [v for v in _objects([calls[n] for n in batches[b]]) if self._is_shared(v)]
+            lost = [v for v in _objects([calls[n] for n in batches[b]])
+                    if self._is_shared(v) and id(v) not in self._files]
             for v in lost:
                 self._refs.pop(id(v), None)
             self._share(lost, size)
@@ -297,13 +390,24 @@ def worker_versions() -> dict[str, str]:
     return out
 
 
+@functools.cache
+def _own_versions() -> dict[str, str]:
+    """:func:`worker_versions` of this process, computed once (a task checks it)."""
+    return worker_versions()
+
+
+def _differences(theirs: Mapping[str, str], mine: Mapping[str, str]) -> list[str]:
+    """``"<dist> <their version> (client <mine>)"`` for every package whose versions differ."""
+    return [f"{dist} {theirs.get(dist, 'missing')} (client {want})" for dist, want in mine.items()
+            if theirs.get(dist, "missing") != want]
+
+
 def _check_workers(client: Any, where: str) -> None:
     """Raise :class:`ClusterError` listing every worker package that differs from the client's."""
-    mine = worker_versions()
+    mine = _own_versions()
     theirs: dict[str, dict[str, str]] = client.run(worker_versions)
-    problems = [f"worker {addr} has {dist} {vers.get(dist, 'missing')} (client {want})"
-                for addr, vers in sorted(theirs.items()) for dist, want in mine.items()
-                if vers.get(dist, "missing") != want]
+    problems = [f"worker {addr} has {diff}" for addr, vers in sorted(theirs.items())
+                for diff in _differences(vers, mine)]
     if problems:
         raise ClusterError(f"{where}: {'; '.join(problems)}; every worker needs the client's versions")
 

@@ -64,7 +64,7 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
                strategy: Strategy = "assignment", variant: Variant = "sigma",
                source_hash: str | None = None, progress: Progress = _noop,
                allow_inconsistent: bool = False, scheduler: str | None = None, workers: int | None = None,
-               connect_timeout: float = CONNECT_TIMEOUT_S) -> BuildResult:
+               connect_timeout: float = CONNECT_TIMEOUT_S, source_file: str | None = None) -> BuildResult:
     """Run the whole offline pipeline on a model set.
 
     Parameters
@@ -99,6 +99,10 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         raises) and :mod:`.distributed`; the result is the same either way.
     connect_timeout : float, keyword-only
         With ``scheduler``: seconds to wait for it to answer and for a first worker.
+    source_file : str, optional, keyword-only
+        The model-set file ``models`` was loaded from.  On a cluster whose workers all read the same
+        set there, they read their points from it instead of getting the models from here
+        (:meth:`.DaskExecutor.read_models`).
 
     Returns
     -------
@@ -112,6 +116,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
     if (n_modes is None) == (energy is None):
         raise InvalidValueError("give exactly one of n_modes and energy")
     with open_executor(scheduler=scheduler, workers=workers, progress=progress, timeout=connect_timeout) as ex:
+        if source_file is not None:
+            ex.read_models(models, source_file)
         modal = modal_form_set(models, executor=ex)
         aligned = align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid, executor=ex)
         if aligned.inconsistent_faces and not allow_inconsistent:

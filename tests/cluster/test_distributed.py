@@ -31,9 +31,16 @@ from threadpoolctl import threadpool_limits
 from lpv_model_server import ModelSet, align_modes
 from lpv_model_server.alignment import AlignmentResult
 from lpv_model_server.cli.grid import main
-from lpv_model_server.distributed import IN_PROCESS, TASKS_PER_WORKER, ClusterError, Executor, open_executor
+from lpv_model_server.distributed import (
+    IN_PROCESS,
+    TASKS_PER_WORKER,
+    ClusterError,
+    DaskExecutor,
+    Executor,
+    open_executor,
+)
 from lpv_model_server.gridding import GridReduction, agssd
-from lpv_model_server.io import load_model_set, save_grid
+from lpv_model_server.io import load_model_set, save_grid, save_model_set
 from lpv_model_server.physics import generate_model_set, load_wing
 from lpv_model_server.pipeline import BuildResult, build_grid, summary
 
@@ -241,9 +248,9 @@ def test_unreachable_scheduler_is_one_error_line_within_the_timeout(gtm: tuple[P
     assert len(err) == 1 and err[0].startswith("ERROR: Dask scheduler address 'tpc://127.0.0.1:1': unknown")
 
 
-def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None:
-    # A worker on an older checkout of the package (a copy of its source with another version number),
-    # in which control is not importable (blocked in the worker's own interpreter by a preload module).
+def _old_checkout(tmp_path: Path) -> tuple[dict[str, str], str]:
+    """A worker's environment and preload option: an older checkout of the package (a copy of its source with
+    another version number), in which control is not importable (blocked in the worker's interpreter)."""
     import lpv_model_server
 
     src = Path(lpv_model_server.__file__).parent
@@ -252,9 +259,16 @@ def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None
     (old / "lpv_model_server" / "_version.py").write_text('__version__ = "0.0.1"\n')
     block = tmp_path / "no_control.py"
     block.write_text("import sys\n\nsys.modules['control'] = None  # import control raises ImportError\n")
+    return {"PYTHONPATH": str(old)}, str(block)
+
+
+def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None:
+    import lpv_model_server
+
+    env, block = _old_checkout(tmp_path)
     cl = _start_scheduler(tmp_path)
     try:
-        cl.add_worker("old", {"PYTHONPATH": str(old)}, "--preload", str(block))
+        cl.add_worker("old", env, "--preload", block)
         cl.wait_for_workers(1)
         ms, _ = smooth_set(p=6, m=3)
         with pytest.raises(ClusterError) as err:
@@ -319,3 +333,56 @@ def test_nd_grid_reduction_search_on_workers_equals_in_process(
     _same_reduction(got, ref)
     assert any(len(r) < n for r, n in zip(ref.retained_axes, ms.grid.shape, strict=True)) and ref.dropped_errors
     assert any(stage == "grid reduction" for stage, _, _ in calls)
+
+
+def test_worker_joining_with_other_versions_during_a_build_is_named(tmp_path: Path) -> None:
+    # The start-up check sees one good worker; then a worker of the old checkout joins and the good one
+    # leaves, so the next tasks run on the newcomer: each task checks its worker's versions first.
+    import lpv_model_server
+
+    env, block = _old_checkout(tmp_path)
+    cl = _start_scheduler(tmp_path)
+    try:
+        good = cl.add_worker("good")
+        cl.wait_for_workers(1)
+        with open_executor(scheduler=cl.address) as ex:
+            assert ex.map(str, {"object": [1, 2, 3]}, stage="before") == ["1", "2", "3"]
+            with pytest.raises(TypeError, match="keyword"):  # the function's own exception, as it is
+                ex.map(abs, {"x": [-1]}, stage="abs(x=-1)")
+            cl.add_worker("late", env, "--preload", block)
+            cl.wait_for_workers(2)
+            good.terminate()
+            good.wait(timeout=30)
+            with pytest.raises(ClusterError) as err:
+                ex.map(str, {"object": [1, 2, 3]}, stage="after")
+    finally:
+        cl.stop()
+    msg = str(err.value)
+    assert "worker tcp://127.0.0.1:" in msg and "joined after the build started" in msg
+    assert f"lpv_model_server 0.0.1 (client {lpv_model_server.__version__})" in msg and "control missing" in msg
+
+
+def test_workers_read_the_models_from_the_file(cluster: Cluster, gtm: tuple[Path, ModelSet], tmp_path: Path) -> None:
+    # The workers share this machine's file system: each reads the model-set file once, and tasks get
+    # (file, hash, point) instead of models; a file with another set is refused and the models are scattered.
+    from lpv_model_server.modal import modal_form_set
+
+    path, ms = gtm
+    ref = _in_process(modal_form_set, ms)
+    other = tmp_path / "other.npz"
+    save_model_set(generate_model_set(load_wing("gtm-like"), mach=(0.5, 0.6, 0.7)), other)
+    with open_executor(scheduler=cluster.address) as ex:
+        assert isinstance(ex, DaskExecutor)
+        assert ex.read_models(ms, str(path)) and ex.file_problems == []
+        got = modal_form_set(ms, executor=ex)
+        assert ex.scattered == 0
+    with open_executor(scheduler=cluster.address) as ex2:
+        assert isinstance(ex2, DaskExecutor)
+        assert not ex2.read_models(ms, str(other))
+        assert len(ex2.file_problems) == 2 and all("holds another model set" in why for why in ex2.file_problems)
+        again = modal_form_set(ms, executor=ex2)
+        assert ex2.scattered == len(ms)
+    for a, b, c in zip(got, again, ref, strict=True):
+        for x in "abcde":
+            assert np.array_equal(getattr(a.model, x), getattr(c.model, x))
+            assert np.array_equal(getattr(b.model, x), getattr(c.model, x))

@@ -146,7 +146,7 @@ def _build(args: argparse.Namespace) -> int:
                         energy=args.energy, sigma=args.sigma, strategy=args.strategy, variant=args.cmca_variant,
                         source_hash=model_set_hash(ms), progress=prog, scheduler=args.scheduler,
                         workers=args.workers, connect_timeout=args.connect_timeout,
-                        allow_inconsistent=args.allow_inconsistent)
+                        allow_inconsistent=args.allow_inconsistent, source_file=args.models)
     grid = result.grid
     if stations:
         # Carried to the node, whose wing-tip responses give each station's position.
