@@ -48,31 +48,37 @@ import numpy as np
 from lpv_model_server.alignment import align_modes
 from lpv_model_server.distributed import TASKS_PER_WORKER, Executor, open_executor
 from lpv_model_server.gridding import agssd
-from lpv_model_server.io import save_grid
+from lpv_model_server.io import load_model_set, save_grid, save_model_set
 from lpv_model_server.modal import modal_form_set
+from lpv_model_server.model import ModelSet
 from lpv_model_server.physics import generate_model_set, load_wing
 from lpv_model_server.reduction import cmca
 
 DELTA, N_MODES = 20.0, 6
-STEPS = ("generation", "modal form", "alignment", "grid reduction", "CMCA", "write")
+STEPS = ("generation", "write models", "read models", "modal form", "alignment", "grid reduction", "CMCA", "write")
 PROJECT = (8, 32, 128)
 
 
 class Timed:
-    """An executor that records the wall time and the number of calls of each ``map``."""
+    """An executor that records each ``map``: its task kind, units (calls; spans of the search), tasks, wall time."""
 
     def __init__(self, inner: Executor) -> None:
         self.inner = inner
-        self.maps: list[tuple[str, int, float]] = []
+        self.remote = inner.remote
+        self.maps: list[tuple[str, int, int, float]] = []
 
     def parts(self, total: int) -> list[slice]:
         return self.inner.parts(total)
+
+    def read_models(self, models: ModelSet, path: str) -> bool:
+        return self.inner.read_models(models, path)
 
     def map(self, fn: Callable[..., Any], over: Mapping[str, Sequence[Any]], *, stage: str,
             **constants: Any) -> list[Any]:
         t0 = time.perf_counter()
         out = self.inner.map(fn, over, stage=stage, **constants)
-        self.maps.append((stage, len(out), time.perf_counter() - t0))
+        units = sum(len(part) for part in over["spans"]) if "spans" in over else len(out)
+        self.maps.append((fn.__name__, units, len(out), time.perf_counter() - t0))
         return out
 
 
@@ -89,14 +95,21 @@ def run_build(p: int, n: int, criterion: str, ex: Executor, folder: Path) -> dic
         before = len(timed.maps)
         t0 = time.perf_counter()
         out = fn()
-        steps[name] = {"wall": time.perf_counter() - t0, "maps": timed.maps[before:]}
+        prev = steps.get(name, {"wall": 0.0, "maps": []})
+        steps[name] = {"wall": prev["wall"] + time.perf_counter() - t0, "maps": prev["maps"] + timed.maps[before:]}
         return out
 
     cfg = load_wing("gtm-like")
     m = (n - 2) // 2
     if m != cfg.n_modes:
         cfg = cfg.with_changes(n_modes=m, n_elements=max(cfg.n_elements, m))
-    ms = step("generation", lambda: generate_model_set(cfg, mach=tuple(np.linspace(0.5, 0.88, p)), executor=timed))
+    generated = step("generation", lambda: generate_model_set(cfg, mach=tuple(np.linspace(0.5, 0.88, p)),
+                                                              executor=timed))
+    path = folder / "models.npz"
+    step("write models", lambda: save_model_set(generated, path))
+    ms = step("read models", lambda: load_model_set(path))
+    # As lpv-grid build: the workers read their points from the file when they can.
+    step("read models", lambda: timed.read_models(ms, str(path)))
     modal = step("modal form", lambda: modal_form_set(ms, executor=timed))
     aligned = step("alignment", lambda: align_modes(modal, metric="h2", executor=timed))
     red = step("grid reduction", lambda: agssd(aligned, delta=DELTA, metric="h2", criterion=criterion,
@@ -114,8 +127,19 @@ def child(mode: str, p: int, n: int, criterion: str, workers: int, noop: int) ->
         else:
             t0 = time.perf_counter()
             with open_executor(workers=workers) as ex:
+                from distributed import get_task_stream
+
                 start = time.perf_counter() - t0
-                out = run_build(p, n, criterion, ex, Path(tmp))
+                with get_task_stream(client=ex.client) as stream:
+                    out = run_build(p, n, criterion, ex, Path(tmp))
+                # Worker compute seconds per task kind (the key is "<function>-<tag>-<batch>-<attempt>").
+                busy: dict[str, float] = {}
+                for task in stream.data:
+                    kind = task["key"].rsplit("-", 3)[0]
+                    busy[kind] = busy.get(kind, 0.0) + sum(ss["stop"] - ss["start"] for ss in task["startstops"]
+                                                           if ss["action"] == "compute")
+                out["busy"] = busy
+                out["scattered"] = ex.scattered
                 # One task per call here (not batched): the cost of a task to the scheduler, client and worker.
                 t1 = time.perf_counter()
                 ex.client.gather(ex.client.map(_noop, range(noop), pure=False))
@@ -133,16 +157,18 @@ def _spawn(mode: str, args: argparse.Namespace) -> dict[str, Any]:
     return dict(json.loads(res.stdout.strip().splitlines()[-1]))
 
 
-def _split(result: dict[str, Any]) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[int, float]]]:
-    """Per step (total, parallel seconds); per task kind (count, seconds)."""
-    per_step, kinds = {}, {}
+def _split(result: dict[str, Any]) -> tuple[dict[str, tuple[float, float]], dict[str, list[float]]]:
+    """Per step (total, map seconds); per task kind [units, tasks, map wall seconds]."""
+    per_step: dict[str, tuple[float, float]] = {}
+    kinds: dict[str, list[float]] = {}
     for name in STEPS:
         s = result["steps"][name]
-        par = sum(t for _, _, t in s["maps"])
-        per_step[name] = (s["wall"], par)
-        for stage, count, t in s["maps"]:
-            c0, t0 = kinds.get(stage, (0, 0.0))
-            kinds[stage] = (c0 + count, t0 + t)
+        per_step[name] = (s["wall"], sum(t for *_, t in s["maps"]))
+        for kind, units, ntasks, t in s["maps"]:
+            row = kinds.setdefault(kind, [0, 0, 0.0])
+            row[0] += units
+            row[1] += ntasks
+            row[2] += t
     return per_step, kinds
 
 
@@ -151,43 +177,50 @@ def report(local: dict[str, Any], dist: dict[str, Any], workers: int) -> None:
     same_id = local["grid_id"] == dist["grid_id"]
     ls, lk = _split(local)
     ds, dk = _split(dist)
-    print(f"{'stage':<16}{'in-process s':>14}{'of it tasks s':>15}{'workers s':>11}{'of it tasks s':>15}")
+    print(f"{'stage':<16}{'in-process s':>14}{'of it maps s':>14}{'workers s':>11}{'of it maps s':>14}")
     for name in STEPS:
-        print(f"{name:<16}{ls[name][0]:>14.2f}{ls[name][1]:>15.2f}{ds[name][0]:>11.2f}{ds[name][1]:>15.2f}")
+        print(f"{name:<16}{ls[name][0]:>14.2f}{ls[name][1]:>14.2f}{ds[name][0]:>11.2f}{ds[name][1]:>14.2f}")
     t_local = sum(v[0] for v in ls.values())
     t_dist = sum(v[0] for v in ds.values())
-    w = sum(v[1] for v in ls.values())
-    serial = t_local - w
-    print(f"{'total':<16}{t_local:>14.2f}{w:>15.2f}{t_dist:>11.2f}{sum(v[1] for v in ds.values()):>15.2f}")
-    print(f"\n{'task kind':<28}{'calls':>7}{'in-process ms/call':>20}{'workers ms/call':>17}")
-    for stage, (count, t) in lk.items():
-        print(f"{stage:<28}{count:>7}{1e3 * t / count:>20.3f}{1e3 * dk[stage][1] / count:>17.3f}")
-    lengths = [count for name in STEPS for _, count, _ in local["steps"][name]["maps"]]
+    serial_local = t_local - sum(v[1] for v in ls.values())
+    serial = t_dist - sum(v[1] for v in ds.values())  # the client's own work in the run on workers
+    busy = dist["busy"]
+    w = sum(busy.values())  # worker compute seconds
+    print(f"{'total':<16}{t_local:>14.2f}{t_local - serial_local:>14.2f}{t_dist:>11.2f}{t_dist - serial:>14.2f}")
+    print(f"\n{'task kind':<18}{'units':>8}{'tasks':>7}{'in-process s':>14}{'workers wall s':>16}{'compute s':>11}"
+          f"{'compute ms/unit':>17}{'ms/task':>9}")
+    for kind, (units, ntasks, t) in dk.items():
+        here = f"{lk[kind][2]:.2f}" if kind in lk else "(client)"
+        print(f"{kind:<18}{units:>8}{ntasks:>7}{here:>14}{t:>16.2f}{busy.get(kind, 0.0):>11.2f}"
+              f"{1e3 * busy.get(kind, 0.0) / units:>17.3f}{1e3 * busy.get(kind, 0.0) / ntasks:>9.1f}")
+    print("(units: calls, or spans / pairs of the grid-reduction search, which runs on the client in process)")
+    lengths = [units for name in STEPS for _, units, _, _ in dist["steps"][name]["maps"]]
     o = dist["overhead"]
 
     def tasks(n: int) -> int:
-        """Tasks of the build on n workers: each map cut into batches of ceil(L / (TASKS_PER_WORKER n)) calls."""
+        """Tasks of the build on n workers: each map of L units cut into ceil(L / ceil(L / (4 n))) tasks."""
         return sum(-(-length // -(-length // (TASKS_PER_WORKER * n))) for length in lengths)
 
     k = tasks(workers)
-    print(f"\nserial fraction s = {serial:.2f} / {t_local:.2f} = {serial / t_local:.3f}; tasks K = {k} on {workers} "
-          f"workers ({sum(lengths)} calls); "
-          f"scheduler overhead o = {1e3 * o:.3f} ms per task (no-op map on the same cluster)")
+    print(f"\nserial fraction of the run on workers s = S / (S + W) = {serial:.2f} / ({serial:.2f} + {w:.2f}) = "
+          f"{serial / (serial + w):.3f} (S: the client's own seconds, W: the workers' compute seconds); "
+          f"in process the client-only part is {serial_local:.2f} / {t_local:.2f} = {serial_local / t_local:.3f}")
+    print(f"tasks K = {k} on {workers} workers ({sum(lengths)} units); scheduler overhead o = {1e3 * o:.3f} ms per "
+          f"task (no-op map on the same cluster); {dist['scattered']} objects scattered from the client")
     print(f"machine load average (1 min) after each run: in-process {local['load']:.1f}, workers {dist['load']:.1f} "
           f"on {os.cpu_count()} cores")
     print(f"cluster start-up {dist['cluster_start']:.2f} s (not in the totals); client peak RSS: in-process "
           f"{local['peak_rss_mb']:.0f} MB, workers {dist['peak_rss_mb']:.0f} MB; same grid id: {same_id}")
-    print(f"speed-up in-process / {workers} workers: {t_local / t_dist:.2f}x "
-          f"(Amdahl bound without overhead {t_local / (serial + w / workers):.2f}x)")
-    print(f"\n{'workers N':>10}{'tasks K':>9}{'T(N) s':>10}{'speed-up':>10}")
+    print(f"speed-up in-process / {workers} workers: {t_local / t_dist:.2f}x")
+    print(f"\nT(N) = S + W / N + K(N) o{'':>6}{'workers N':>10}{'tasks K':>9}{'T(N) s':>10}{'speed-up':>10}")
 
     def model(n: int) -> float:
         return serial + w / n + tasks(n) * o
 
-    print(f"{workers:>10}{k:>9}{model(workers):>10.2f}{t_local / model(workers):>10.2f}   (measured {t_dist:.2f} s)")
+    print(f"{'':>30}{workers:>10}{k:>9}{model(workers):>10.2f}{t_local / model(workers):>10.2f}   "
+          f"(measured {t_dist:.2f} s)")
     for n in PROJECT:
-        print(f"{n:>10}{tasks(n):>9}{model(n):>10.2f}{t_local / model(n):>10.2f}")
-
+        print(f"{'':>30}{n:>10}{tasks(n):>9}{model(n):>10.2f}{t_local / model(n):>10.2f}")
 
 
 def main() -> None:

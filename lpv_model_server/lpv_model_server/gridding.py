@@ -79,7 +79,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -243,42 +243,59 @@ def _middle_first(i: int, k: int) -> NDArray[np.intp]:
 
 #: A span's record from which the admissibility at a bound is decided (see :meth:`_Interpolant.profiles`).
 Profile = tuple[Any, ...]
+#: An answer ``(admissible, error)``, or ``None``: the profile (cut at a depth) does not decide it.
+Answer = tuple[bool, float] | None
 
 
-def _screened_answer(profile: Profile, bound: float) -> tuple[bool, float]:
-    """``(admissible, error)`` of a screened profile ``(lower bounds, values, exact worst)`` at ``bound``."""
+def _screened_answer(profile: Profile, bound: float) -> Answer:
+    """``(admissible, error)`` of a screened profile ``(lower bounds, values, exact worst)`` at ``bound``
+    (``None`` when not rejected by its batches and without the exact worst: a profile cut short)."""
     tests, values, worst = profile
     d2 = float(bound) ** 2
     for r, test in enumerate(tests):
         if test > d2:
             return False, float(np.sqrt(max(float(np.max(values[:r + 1])), 0.0)))
-    return not worst > bound, worst
+    return None if worst is None else (not worst > bound, worst)
 
 
-def _cumulative_answer(profile: Profile, bound: float) -> tuple[bool, float]:
-    """``(admissible, error)`` of a profile ``(start, batch maxima)`` at ``bound``: rejected at the first
-    batch that brings the running maximum above ``bound``, with that maximum; else its final value."""
-    worst, maxima = profile
+def _cumulative_answer(profile: Profile, bound: float) -> Answer:
+    """``(admissible, error)`` of a profile ``(start, batch maxima, complete)`` at ``bound``: rejected at the
+    first batch that brings the running maximum above ``bound``, with that maximum; else its final value
+    (``None`` if the batches were cut short)."""
+    worst, maxima, complete = profile
     for m in maxima:
         worst = max(worst, m)
         if worst > bound:
             return False, worst
-    return True, worst
+    return (True, worst) if complete else None
+
+
+class _Checker(Protocol):
+    """What the 1-D criteria call: :meth:`_Spans.admissible` (in process) or :meth:`_Ahead.admissible`."""
+
+    def admissible(self, spans: Sequence[tuple[int, int]],
+                   delta: float) -> dict[tuple[int, int], tuple[bool, float]]: ...  # pragma: no cover
 
 
 class _Spans:
     """What the 1-D criteria ask of the spans ``(i, k)`` of a line, a family of lines or a tensor axis."""
 
-    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:  # pragma: no cover
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float,
+                 depth: int | None = None) -> list[Profile]:  # pragma: no cover
         raise NotImplementedError
 
-    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:  # pragma: no cover
+    def answer(self, profile: Profile, bound: float) -> Answer:  # pragma: no cover
         raise NotImplementedError
 
     def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
         """Which spans have every point they answer for within ``delta``, with their worst error (admissible
         ones; 0 without dropped points) or the largest error evaluated on them (rejected ones)."""
-        return {s: self.answer(pr, delta) for s, pr in zip(spans, self.profiles(spans, delta), strict=True)}
+        out = {}
+        for s, pr in zip(spans, self.profiles(spans, delta), strict=True):
+            ans = self.answer(pr, delta)
+            assert ans is not None  # a whole profile decides at its own bound
+            out[s] = ans
+        return out
 
 
 class _Interpolant(_Spans):
@@ -415,19 +432,20 @@ class _Interpolant(_Spans):
         return _difference_norm((poles[i], gam[i], bet[i]), (poles[k], gam[k], bet[k]), metric=self.metric,
                                 sigma=self.sigma, tol=self.tol)
 
-    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None = None) -> list[Profile]:
         """What :meth:`answer` needs to give :meth:`admissible`'s result at any bound up to ``bound``.
 
         H2 (screened by :meth:`_fast`): per span the largest screened lower bound and value of each
         batch of points, and the exact worst error unless the span was rejected; Hinf: the largest
         exact error of each batch (:func:`_cumulative_answer`).  Batches end at the first rejection
-        at ``bound``: a smaller bound rejects at that batch or before.
+        at ``bound`` (a smaller bound rejects at that batch or before), or after ``depth`` batches
+        (then :meth:`answer` decides only the rejections they show).
         """
         if self.metric == "h2":
-            return self._screened_profiles(spans, bound)
-        return self._exact_profiles(spans, bound)
+            return self._screened_profiles(spans, bound, depth)
+        return self._exact_profiles(spans, bound, depth)
 
-    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+    def answer(self, profile: Profile, bound: float) -> Answer:
         """:meth:`admissible`'s ``(admissible, error)`` of a span at ``bound`` from its :meth:`profiles` entry."""
         return _screened_answer(profile, bound) if self.metric == "h2" else _cumulative_answer(profile, bound)
 
@@ -455,8 +473,12 @@ class _Interpolant(_Spans):
         w[ok] = (np.linalg.norm(gam, axis=-1) * np.linalg.norm(bet, axis=-1))[ok] / np.sqrt(r[ok])
         return w
 
-    def _fast(self, i: int, k: int, js: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _fast(self, i: int | NDArray[np.intp], k: int | NDArray[np.intp],
+              js: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Squared H2 errors at the points ``js`` of span ``(i, k)``, with a bound on their rounding error.
+
+        ``i`` and ``k`` may also be arrays of the length of ``js``: a span per point (the first points
+        of many spans at once; the products then per point, the same values to rounding).
 
         ``||G^j - G_t||^2 = ||G^j||^2 + ||G_t||^2 - 2 Re <G^j, G_t>``, the output Grams of the
         interpolant and the cross terms formed from products of the point residues (a few matrix
@@ -477,16 +499,23 @@ class _Interpolant(_Spans):
         s3, t3 = s[:, None, None], t[:, None, None]
         p_t = s[:, None] * poles[i] + t[:, None] * poles[k]
         b_t = s3 * bet[i] + t3 * bet[k]
-        gik = gam[i].conj() @ gam[k].T
-        gg_tt = ((s3 * s3) * ggp[i][half] + (s3 * t3) * (gik + gik.conj().T)[half] + (t3 * t3) * ggp[k][half])
+        many = np.ndim(i) > 0
+        gam_k_t = np.swapaxes(gam[k], -1, -2)
+        gik = gam[i].conj() @ gam_k_t
+        gik_sym = (gik + np.swapaxes(gik.conj(), -1, -2))[..., half, :]
+        gg_tt = ((s3 * s3) * ggp[i][..., half, :] + (s3 * t3) * gik_sym + (t3 * t3) * ggp[k][..., half, :])
         bh = b_t[:, half].conj()
         bb_tt = bh[:, :, None, 0] * b_t[:, None, :, 0]
         for c in range(1, b_t.shape[2]):
             bb_tt += bh[:, :, None, c] * b_t[:, None, :, c]
         den_tt = p_t[:, half].conj()[:, :, None] + (p_t[:, None, :] - 2.0 * sig)
         nh = (nt + 1) // 2
-        gj = gam[js][:, half].conj().reshape(-1, ny)
-        gg_jt = s3 * (gj @ gam[i].T).reshape(js.size, nh, nt) + t3 * (gj @ gam[k].T).reshape(js.size, nh, nt)
+        if many:
+            gj3 = gam[js][:, half].conj()
+            gg_jt = s3 * (gj3 @ np.swapaxes(gam[i], -1, -2)) + t3 * (gj3 @ gam_k_t)
+        else:
+            gj = gam[js][:, half].conj().reshape(-1, ny)
+            gg_jt = s3 * (gj @ gam[i].T).reshape(js.size, nh, nt) + t3 * (gj @ gam_k_t).reshape(js.size, nh, nt)
         bj = bet[js][:, half].conj()
         bb_jt = bj[:, :, None, 0] * b_t[:, None, :, 0]
         for c in range(1, b_t.shape[2]):
@@ -507,7 +536,8 @@ class _Interpolant(_Spans):
         slack[unstable] = 0.0
         return np.asarray(e2, dtype=float), np.asarray(slack, dtype=float)
 
-    def _screened_profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+    def _screened_profiles(self, spans: Sequence[tuple[int, int]], bound: float,
+                           depth: int | None) -> list[Profile]:
         """:meth:`profiles` with :meth:`_fast` screening, middle first in batches of 1, 2, 4, ... points.
 
         A span is rejected once a screened error is certainly above ``bound``.  When all its points
@@ -515,6 +545,8 @@ class _Interpolant(_Spans):
         evaluated exactly (the largest is among them whatever the bound), so the decision and the
         worst error are those of exact evaluation.
         """
+        if depth == 1:
+            return self._first_points(spans)
         out: list[Profile] = []
         d2 = float(bound) ** 2
         todo: list[tuple[int, int, int, NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]] = []
@@ -527,7 +559,7 @@ class _Interpolant(_Spans):
             e2s: list[NDArray[np.float64]] = []
             sls: list[NDArray[np.float64]] = []
             tests: list[float] = []
-            while lo < order.size:
+            while lo < order.size and (depth is None or len(tests) < depth):
                 e2, sl = self._fast(i, k, order[lo:lo + size])
                 e2s.append(e2)
                 sls.append(sl)
@@ -537,7 +569,7 @@ class _Interpolant(_Spans):
                 lo += size
                 size *= 2
             out.append((tuple(tests), tuple(float(np.max(e)) for e in e2s), None))
-            if not tests[-1] > d2:
+            if not tests[-1] > d2 and lo >= order.size:
                 todo.append((len(out) - 1, i, k, order, np.concatenate(e2s), np.concatenate(sls)))
         if todo:
             # Exact values where they decide: possibly above the bound, or possibly the largest.
@@ -546,6 +578,22 @@ class _Interpolant(_Spans):
             for n, (pos, *_rest) in enumerate(todo):
                 out[pos] = (*out[pos][:2], float(np.max(err[own == n])))
         return out
+
+    def _first_points(self, spans: Sequence[tuple[int, int]]) -> list[Profile]:
+        """Screened profiles cut at one batch (the middle point of each span), for many spans at once."""
+        ii = np.array([i for i, _ in spans], dtype=np.intp).reshape(-1)
+        kk = np.array([k for _, k in spans], dtype=np.intp).reshape(-1)
+        long = kk > ii + 1
+        e2 = np.zeros(ii.size)
+        sl = np.zeros(ii.size)
+        sel = np.flatnonzero(long)
+        nt = self.terms()[0].shape[1]
+        step = max(1, _BATCH_TERMS // max(1, 2 * nt * nt))
+        for lo in range(0, sel.size, step):
+            q = sel[lo:lo + step]
+            e2[q], sl[q] = self._fast(ii[q], kk[q], (ii[q] + kk[q]) // 2)  # the first of _middle_first
+        return [((float(e2[n] - sl[n]),), (float(e2[n]),), None) if long[n] else ((), (), 0.0)
+                for n in range(ii.size)]
 
     def _batched(self, requests: Sequence[tuple[int, int, NDArray[np.intp]]]
                  ) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -560,16 +608,21 @@ class _Interpolant(_Spans):
         own = np.repeat(np.arange(len(requests), dtype=np.intp), sizes)
         return self(ii, jj, kk), own
 
-    def _exact_profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+    def _exact_profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None) -> list[Profile]:
         """:meth:`profiles` by exact evaluations only.
 
         Spans are checked together, their points middle first in batches of 1, 2, 4, ... per span;
-        a span's batches end after the first one with an error above ``bound``.
+        a span's batches end after the first one with an error above ``bound`` (or after ``depth``).
         """
         maxima: list[list[float]] = [[] for _ in spans]
         alive = [(n, i, k, _middle_first(i, k)) for n, (i, k) in enumerate(spans) if k > i + 1]
+        complete = [True] * len(spans)
         lo, size = 0, 1
         while alive:
+            if depth is not None and len(maxima[alive[0][0]]) >= depth:
+                for n, *_rest in alive:
+                    complete[n] = False
+                break
             err, own = self._batched([(i, k, order[lo:lo + size]) for _, i, k, order in alive])
             for m, (n, _i, _k, _order) in enumerate(alive):
                 maxima[n].append(float(np.max(err[own == m])))
@@ -577,7 +630,8 @@ class _Interpolant(_Spans):
                      if not max(maxima[n]) > bound and lo + size < order.size]
             lo += size
             size *= 2
-        return [(-np.inf, tuple(m)) if k > i + 1 else (0.0, ()) for (i, k), m in zip(spans, maxima, strict=True)]
+        return [(-np.inf, tuple(m), c) if k > i + 1 else (0.0, (), True)
+                for (i, k), m, c in zip(spans, maxima, complete, strict=True)]
 
 
 @single_blas_thread
@@ -589,7 +643,7 @@ def interpolation_errors(models: Sequence[ModalModel], i: int, k: int, *, metric
     return _Interpolant(models, metric=metric, sigma=sigma, tol=tol).span(i, k)
 
 
-def _optimal(p: int, delta: float, interp: _Spans, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
+def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
     """Fewest retained points (shortest path over admissible spans), ties by the smaller worst error.
 
     Same result as relaxing ``best[k]`` over every ``i < k`` in increasing order with the
@@ -600,6 +654,8 @@ def _optimal(p: int, delta: float, interp: _Spans, evaluated: dict[tuple[int, in
     count = [1] + [p + 1] * (p - 1)
     worst = [0.0] + [float("inf")] * (p - 1)
     pred = [-1] * p
+    if isinstance(interp, _Ahead):
+        interp.count = count  # what it computes ahead follows the counts found so far
     for k in range(1, p):
         levels: dict[int, list[int]] = {}
         for i in range(k):
@@ -663,25 +719,28 @@ class _LineFamily(_Spans):
         """The same lines without their models (see :meth:`_Interpolant.portable`)."""
         return _LineFamily([line.portable() for line in self.lines])
 
-    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
-        """Per span the profiles of its lines in order, up to the first line that rejects it at ``bound``."""
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None = None) -> list[Profile]:
+        """Per span the profiles of its lines in order, up to the first line that rejects it at ``bound``
+        (or that its profile, cut at ``depth``, does not decide)."""
         out: dict[tuple[int, int], list[Profile]] = {s: [] for s in spans}
         todo = list(spans)
         for line in self.lines:
             if not todo:
                 break
-            for s, pr in zip(todo, line.profiles(todo, bound), strict=True):
+            for s, pr in zip(todo, line.profiles(todo, bound, depth), strict=True):
                 out[s].append(pr)
-            todo = [s for s in todo if line.answer(out[s][-1], bound)[0]]
+            todo = [s for s in todo if (line.answer(out[s][-1], bound) or (False, 0.0))[0]]
         return [tuple(out[s]) for s in spans]
 
-    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+    def answer(self, profile: Profile, bound: float) -> Answer:
         """Admissible on every line, with the largest error over the lines checked (up to the first rejection)."""
         ok, worst = True, 0.0
         for line, pr in zip(self.lines, profile, strict=False):
-            line_ok, e = line.answer(pr, bound)
-            ok, worst = ok and line_ok, max(worst, e)
-            if not line_ok:
+            ans = line.answer(pr, bound)
+            if ans is None:
+                return None
+            ok, worst = ok and ans[0], max(worst, ans[1])
+            if not ans[0]:
                 break
         return ok, worst
 
@@ -715,7 +774,7 @@ def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str, e
     return retained
 
 
-def _greedy(p: int, delta: float, interp: _Spans, evaluated: dict[tuple[int, int], float]) -> list[int]:
+def _greedy(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int]:
     """The ``"interpolation"`` criterion: from each retained point, the farthest admissible span."""
     retained = [0]
     i = 0
@@ -836,38 +895,40 @@ class _TensorSpans(_Spans):
         corners, weights = _cells(self.grid, self._retained(i, i), pts)
         return bool(np.all(self.interp.cell_errors(pts, corners, weights) <= delta))
 
-    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None = None) -> list[Profile]:
         """Per span the largest error of its middle slice and of the rest (the rest only when the middle
-        slice is within ``bound``): most inadmissible spans are rejected by the first part."""
+        slice is within ``bound`` and ``depth`` is not 1): most inadmissible spans are rejected by the first part."""
         out: list[Profile] = []
         for i, k in spans:
             pts = self._points(i, k)
             maxima: list[float] = []
             first = self.slices.shape[1] if k > i + 1 else pts.size
-            for part in (pts[:first], pts[first:]):
-                if part.size == 0:
-                    continue
+            parts = [part for part in (pts[:first], pts[first:]) if part.size]
+            for part in parts:
+                if depth is not None and len(maxima) >= depth:
+                    break
                 corners, weights = _cells(self.grid, self._retained(i, k), part)
                 maxima.append(float(np.max(self.interp.cell_errors(part, corners, weights))))
                 if max(0.0, *maxima) > bound:
                     break
-            out.append((0.0, tuple(maxima)))
+            out.append((0.0, tuple(maxima), len(maxima) == len(parts)))
         return out
 
-    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
+    def answer(self, profile: Profile, bound: float) -> Answer:
         """``(admissible, error)`` at ``bound`` (:func:`_cumulative_answer`)."""
         return _cumulative_answer(profile, bound)
 
 
-def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bound: float,
+                   depth: int | None) -> list[Profile]:
     """One task of :class:`_Ahead`: the profiles of a part of the spans."""
-    return checker.profiles(spans, bound)
+    return checker.profiles(spans, bound, depth)
 
 
 def _tensor_profiles(interp: _Interpolant, grid: ParameterGrid, big: int, others: Sequence[Sequence[int]],
-                     spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
+                     spans: Sequence[tuple[int, int]], bound: float, depth: int | None) -> list[Profile]:
     """One task of :class:`_Ahead` on a tensor axis (the spans object built on the worker from shared parts)."""
-    return _TensorSpans(interp, grid, big, others).profiles(spans, bound)
+    return _TensorSpans(interp, grid, big, others).profiles(spans, bound, depth)
 
 
 def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, int]]) -> list[float]:
@@ -875,28 +936,41 @@ def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, 
     return [checker.pair(i, k) for i, k in spans]
 
 
-#: Spans per stage of the ``"optimal"`` search on a cluster (a stage's tasks share them).
+#: Spans per stage of the ``"optimal"`` search on a cluster (a stage's tasks share them), and the
+#: number of end points ``k`` a stage covers at most (``max(STAGE_POINTS, p // STAGE_POINTS)``; the
+#: counts of the programme are known before them).
 SPANS_PER_STAGE = 1 << 14
+STAGE_POINTS = 24
+#: Batches of points per span that a stage of the ``"optimal"`` search evaluates: the middle point (on a line
+#: all spans' at once; the bulk of the spans the search asks about are rejected by it).
+OPTIMAL_DEPTH = 1
 
 
-class _Ahead(_Spans):
+class _Ahead:
     """A span checker whose work runs ahead of the sequential search, in stages of tasks on a cluster.
 
     When the search asks about a span not computed yet, a stage computes it together with those the
-    search will ask about next (``plan``): ``"all-before"`` (the ``"optimal"`` dynamic programme
-    asks, at each ``k``, about spans ``(i, k)`` for most ``i < k``): every ``(i, k')``, ``i < k'``,
-    for the next ``k'`` up to :data:`SPANS_PER_STAGE` spans; ``"extend"`` (the greedy extension and
-    AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one ``i``): ``(i, k)`` to ``(i, k + w - 1)``
-    with ``w`` twice the longest span asked about so far (at least two per part).  Profiles are
-    computed at ``delta``, the largest bound the search uses, and :meth:`answer` gives from them
-    exactly what the checker computes at the bound asked (so the search decides as in process; it
-    computes some spans it does not ask about).  ``pair`` gives AGSSD's distances instead
-    (``task`` :func:`_pair_norms`).
+    search will ask about next (``plan``):
+
+    * ``"all-before"``: the ``"optimal"`` dynamic programme asks, at each ``k``, about spans
+      ``(i, k)`` for most ``i < k``, nearly all of them rejected by their first points, at bounds
+      below ``delta`` once it has found one span.  A stage: every ``(i, k')``, ``i < k'``, for the
+      next ``k'`` up to :data:`SPANS_PER_STAGE` spans, each only to :data:`OPTIMAL_DEPTH` batches of
+      points; the spans these do not decide at the bound asked (the few that may win) are checked
+      here, as in process.
+    * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
+      ``i``, at ``delta``.  A stage: ``(i, k)`` to ``(i, k + w - 1)`` whole, ``w`` twice the longest
+      span asked about so far (at least two per part).
+
+    Profiles are computed at ``delta``, the largest bound the search uses, and the checker's
+    ``answer`` gives from them exactly what it computes at the bound asked, so the search decides as
+    in process (it computes some spans it does not ask about).  :meth:`pair` gives AGSSD's
+    distances instead (``task`` :func:`_pair_norms`).
 
     Parameters
     ----------
     checker : _Spans
-        The client's checker (its :meth:`answer` decides).
+        The client's checker (its ``answer`` decides; it checks what the profiles leave open).
     delta : float
         The criterion's bound.
     executor : Executor
@@ -906,7 +980,7 @@ class _Ahead(_Spans):
     plan : {"all-before", "extend"}
     task : callable
         :func:`_span_profiles`, :func:`_tensor_profiles` or :func:`_pair_norms`, called with ``spans``
-        (a part), ``bound`` (not for pairs) and ``shared``.
+        (a part), ``bound`` and ``depth`` (not for pairs) and ``shared``.
     shared : dict
         The task's other keyword arguments (the checker without its models, ...): sent to every
         worker once.
@@ -917,7 +991,11 @@ class _Ahead(_Spans):
         self.checker, self.delta, self.executor, self.p, self.plan = checker, float(delta), executor, p, plan
         self.task, self.shared = task, shared
         self.longest = 1
+        #: The dynamic programme's counts of retained points (its own list, set by :func:`_optimal`).
+        self.count: list[int] = []
         self.cache: dict[tuple[int, int], Any] = {}
+        #: Spans asked about, and how many of them the client checked itself (profiles that did not decide).
+        self.asked = self.checked_here = 0
 
     def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
         i, k = asked[0]
@@ -926,9 +1004,19 @@ class _Ahead(_Spans):
             w = max(2 * self.longest, 2 * len(self.executor.parts(self.p)))
             keys = [(i, q) for q in range(k, min(self.p, k + w))]
         else:
+            # The programme asks at k' about the i whose count is below count[k'] (up to the level
+            # that has an admissible span).  Expect count[k'] = count[k - 1] (the points of a run of
+            # equal counts are many, its ends few): the i < k of count[k - 1] are left out unless
+            # asked about now (then the run has ended at k).
+            if self.count and k > 0:
+                known = np.asarray(self.count[:k])
+                level = max(int(known[-1]) - 1, *(self.count[a] for a, _ in asked))
+                near = np.flatnonzero(known <= level)
+            else:
+                near = np.arange(k)
             keys = []
-            for q in range(k, self.p):
-                keys += [(a, q) for a in range(q)]
+            for q in range(k, min(self.p, k + max(STAGE_POINTS, self.p // STAGE_POINTS))):
+                keys += [(int(a), q) for a in near] + [(a, q) for a in range(k, q)]
                 if len(keys) >= SPANS_PER_STAGE:
                     break
         return keys + [s for s in asked if s not in set(keys)]
@@ -937,19 +1025,30 @@ class _Ahead(_Spans):
         if any(s not in self.cache for s in asked):
             keys = self._keys(asked)
             parts = self.executor.parts(len(keys))
-            bound = {} if self.task is _pair_norms else {"bound": self.delta}
+            how = {} if self.task is _pair_norms else {
+                "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
             res = self.executor.map(self.task, {"spans": [keys[s] for s in parts]}, stage="grid reduction",
-                                    **bound, **self.shared)
+                                    **how, **self.shared)
             self.cache = dict(zip(keys, itertools.chain.from_iterable(res), strict=True))
         return [self.cache[s] for s in asked]
 
-    def profiles(self, spans: Sequence[tuple[int, int]], bound: float) -> list[Profile]:
-        if bound > self.delta:
-            raise ValueError(f"bound {bound} above the profiles' delta {self.delta}")
-        return self._get(spans)
-
-    def answer(self, profile: Profile, bound: float) -> tuple[bool, float]:
-        return self.checker.answer(profile, bound)
+    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
+        """:meth:`_Spans.admissible` of the checker at ``delta`` (at most the criterion's bound)."""
+        if delta > self.delta:
+            raise ValueError(f"bound {delta} above the profiles' {self.delta}")
+        out: dict[tuple[int, int], tuple[bool, float]] = {}
+        open_: list[tuple[int, int]] = []
+        for s, pr in zip(spans, self._get(spans), strict=True):
+            ans = self.checker.answer(pr, delta)
+            if ans is None:
+                open_.append(s)
+            else:
+                out[s] = ans
+        if open_:
+            out.update(self.checker.admissible(open_, delta))
+        self.asked += len(spans)
+        self.checked_here += len(open_)
+        return {s: out[s] for s in spans}
 
     def pair(self, i: int, k: int) -> float:
         """AGSSD's distance ``||G^i - G^k||`` (with ``task`` :func:`_pair_norms`)."""
@@ -1019,7 +1118,7 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
         if not spans.node_ok(0, delta):
             continue
         scratch = {}
-        checker: _Spans = _Ahead(spans, delta, executor, shape[big], "all-before", _tensor_profiles,
+        checker: _Checker = _Ahead(spans, delta, executor, shape[big], "all-before", _tensor_profiles,
                                  {**shared, "others": others}) if executor.remote else spans
         path = _optimal(shape[big], delta, checker, scratch)
         if path is None:
