@@ -10,8 +10,10 @@ them to every grid point go through an :class:`Executor`:
   a few tasks per worker, each a batch of consecutive calls.  Every argument object is scattered
   to the cluster once per build and tasks get references to it; a result object stays on the
   worker that computed it and is passed by reference to the tasks that use it later (the client
-  gets a copy too: the sequential steps of the build run here).  So each call computes on the same
-  inputs as in process, and with the same BLAS the values are bitwise the same.
+  gets a copy too: the sequential steps of the build run here).  Models loaded from a model-set
+  file that every worker reads too are not scattered: the tasks name the file, its hash and the
+  point (:meth:`DaskExecutor.read_models`).  So each call computes on the same inputs as in
+  process, and with the same BLAS the values are bitwise the same.
 
 Faults.  A task whose worker dies is run again by the scheduler.  An input that was only on that
 worker is scattered again from the client's copy and the task resubmitted (at most
@@ -20,8 +22,9 @@ worker is scattered again from the client's copy and the task resubmitted (at mo
 :func:`open_executor` connects to a running scheduler (``scheduler="tcp://host:port"``) or
 starts a local cluster of worker processes (``workers=N``), checks that every worker runs the
 same versions of this package and its numerical dependencies as the client (a worker missing
-one, or with another version, raises :class:`ClusterError` naming the worker and the package),
-and closes what it started.  ``dask`` and ``distributed`` are imported only there: they are the
+one, or with another version, raises :class:`ClusterError` naming the worker and the package;
+every task checks its worker again, so a worker that joins later is named too), and closes what
+it started.  ``dask`` and ``distributed`` are imported only there: they are the
 optional ``dask`` extra of the package.
 """
 

@@ -71,6 +71,14 @@ the first level with an admissible span, so most spans cost a single norm and
 only admissible ones cost ``k - i - 1``: about ``O(p^2 + p L^2)`` norms for
 admissible spans of length up to ``L``, instead of ``C(p, 3)``.  The reported
 errors at the dropped points are evaluated in full on the final grid.
+
+On a cluster (an executor of :mod:`.distributed`) the searches stay here and their norms run as
+tasks, computed ahead in stages (:class:`_Ahead`): the greedy extension's and AGSSD's next spans
+or distances from the current point; for ``"optimal"`` the middle point of every span the
+programme is about to ask about, which rejects most of them, the rest being checked here.  A
+span's record (its *profile*) is computed at ``delta`` and read at the bound the search asks, so
+the search takes the same decisions and reports the same errors as in process (to rounding: the
+first points of many spans are screened in one batch).
 """
 
 from __future__ import annotations
@@ -1207,8 +1215,9 @@ def agssd(aligned: AlignmentResult | Sequence[ModalModel], *, delta: float, metr
         ``"optimal"`` on several axes: the largest number of index sets of the shorter axes it
         enumerates before it refuses (GridError) rather than take longer.
     executor : Executor, keyword-only
-        Where the interpolation errors at the dropped points of a candidate sub-grid (N-D: per cell)
-        and of the result are computed, in parts (:mod:`.distributed`; in process by default).
+        Where the search's span checks or distances (see *Cost* in the module documentation), the
+        interpolation errors at the dropped points of a candidate sub-grid (N-D: per cell) and of the
+        result are computed, in parts (:mod:`.distributed`; in process by default).
 
     Returns
     -------
