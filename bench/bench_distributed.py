@@ -6,24 +6,27 @@ built with the demo's settings (``--norm h2 --delta 20 --criterion optimal --mod
 criterion with ``--criterion``).  Each
 mode runs in a child process of its own (so that its peak RSS is its own):
 
-* ``in-process``: generation, then the calls ``build_grid`` makes, in its order, on the in-process
+* ``in-process``: generation, the set written to a model-set file and read back (as ``lpv-grid
+  build`` reads it), then the calls ``build_grid`` makes, in its order, on the in-process
   executor; then the grid file is written;
-* ``workers``: the same on a local cluster of ``--workers`` worker processes (``open_executor``),
-  the cluster start-up timed apart.
+* ``workers``: the same on a local cluster of ``--workers`` worker processes (``open_executor``;
+  the workers read the models from the file), the cluster start-up timed apart.
 
-Every ``executor.map`` is timed (the independent work: one task per point, neighbour pair or span);
-the rest of a step is its serial part, which runs on the client.  Printed: the time of each stage
-and each task kind in both modes, the serial fraction ``s`` of the in-process build, the scheduler's
-per-task overhead ``o`` (wall time per task of a map of a no-op function over ``--noop`` items on the
-same cluster), the client's peak RSS, the speed-up, and an Amdahl projection from these figures:
+Every ``executor.map`` is timed (the independent work: per point, neighbour pair, or a stage of
+the grid-reduction search's spans, which in process runs on the client and has no maps); the rest
+of a step runs on the client.  The workers' compute seconds per task kind come from Dask's task
+stream.  Printed: the time of each stage and each task kind in both modes, the serial fraction
+``s = S / (S + W)`` of the run on workers (``S`` the client's own seconds there, ``W`` the
+workers' compute seconds), the scheduler's per-task overhead ``o`` (wall time per task of a map of
+a no-op function over ``--noop`` items on the same cluster), the client's peak RSS, the objects
+scattered from the client, the speed-up, and an Amdahl projection from these figures:
 
     T(N) = S + W / N + K(N) o
 
-with ``S`` the serial seconds and ``W`` the parallel seconds of the in-process build, ``K(N)`` the
-number of tasks on ``N`` workers (each map of ``L`` calls is cut into batches of
-``ceil(L / (4 N))``) and ``o`` the measured overhead per task (the scheduler handles tasks one after
-another, so ``K o`` does not shrink with ``N``; transfers are not modelled).  ``T(2)`` is printed
-next to the measured two-worker time.
+with ``K(N)`` the number of tasks on ``N`` workers (each map of ``L`` units cut into batches of
+``ceil(L / (4 N))``; the search's stages as measured) and ``o`` the measured overhead per task
+(the scheduler handles tasks one after another, so ``K o`` does not shrink with ``N``; transfers
+are not modelled).  ``T(2)`` is printed next to the measured two-worker time.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_distributed.py [--p 1000] [--workers 2] [--noop 2000]
      [--criterion optimal] [--n 42]
