@@ -55,6 +55,8 @@ Progress = Callable[[str, int, int], None]
 CONNECT_TIMEOUT_S = 10.0
 #: Tasks per worker of one map (batches of consecutive calls): load balance against per-task cost.
 TASKS_PER_WORKER = 4
+#: MALLOC_TRIM_THRESHOLD_ of the workers of a local cluster (bytes; see :func:`open_executor`).
+MALLOC_TRIM_BYTES = 1 << 27
 #: How many times a task whose inputs were lost with a dead worker is resubmitted.
 MAX_RESUBMITS = 3
 #: The distributions a worker must have in the client's versions (import name, distribution name).
@@ -479,9 +481,15 @@ def open_executor(*, scheduler: str | None = None, workers: int | None = None, p
                 raise ClusterError(f"cannot use the {where} within {timeout:g} s: "
                                    f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
         else:
+            import dask
+
             where = f"local Dask cluster of {workers} workers"
-            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                       dashboard_address=":0", silence_logs=logging.ERROR))
+            # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536: glibc then returns every
+            # freed block above 64 KiB to the system, and the search's MB-sized temporaries cost page
+            # faults each time (measured: span profiles 3 to 4 times slower than in process).
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": MALLOC_TRIM_BYTES}):
+                cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                           dashboard_address=":0", silence_logs=logging.ERROR))
             client = stack.enter_context(Client(cluster, set_as_default=False))
         _check_workers(client, where)
         yield DaskExecutor(client, progress)

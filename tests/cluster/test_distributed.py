@@ -386,3 +386,14 @@ def test_workers_read_the_models_from_the_file(cluster: Cluster, gtm: tuple[Path
         for x in "abcde":
             assert np.array_equal(getattr(a.model, x), getattr(c.model, x))
             assert np.array_equal(getattr(b.model, x), getattr(c.model, x))
+
+
+def test_local_workers_keep_freed_memory(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
+    # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536, which made the search's span profiles
+    # 3 to 4 times slower than in process (page faults on every large temporary); a local cluster raises it.
+    from lpv_model_server.distributed import MALLOC_TRIM_BYTES
+
+    ex, _ = local_pair
+    assert isinstance(ex, DaskExecutor)
+    found = ex.client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")
+    assert len(found) == 2 and set(found.values()) == {str(MALLOC_TRIM_BYTES)}
