@@ -71,6 +71,14 @@ the first level with an admissible span, so most spans cost a single norm and
 only admissible ones cost ``k - i - 1``: about ``O(p^2 + p L^2)`` norms for
 admissible spans of length up to ``L``, instead of ``C(p, 3)``.  The reported
 errors at the dropped points are evaluated in full on the final grid.
+
+On a cluster (an executor of :mod:`.distributed`) the searches stay here and their norms run as
+tasks, computed ahead in stages (:class:`_Ahead`): the greedy extension's and AGSSD's next spans
+or distances from the current point; for ``"optimal"`` the middle point of every span the
+programme is about to ask about, which rejects most of them, the rest being checked here.  A
+span's record (its *profile*) is computed at ``delta`` and read at the bound the search asks, so
+the search takes the same decisions and reports the same errors as in process (to rounding: the
+first points of many spans are screened in one batch).
 """
 
 from __future__ import annotations
@@ -79,7 +87,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -133,8 +141,16 @@ def interpolate_modal(first: ModalModel, second: ModalModel, t: float, *,
 def modal_difference_norm(first: ModalModel, second: ModalModel, *, metric: Metric, sigma: float,
                           tol: float = 1e-8) -> float:
     """``||G_first - G_second||`` of the aeroelastic parts (u -> y), eq. (13)/(15)."""
-    p1, g1, b1, _ = modal_poles_residues(first)
-    p2, g2, b2, _ = modal_poles_residues(second)
+    return _difference_norm(modal_poles_residues(first)[:3], modal_poles_residues(second)[:3], metric=metric,
+                            sigma=sigma, tol=tol)
+
+
+def _difference_norm(first: tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128]],
+                     second: tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128]], *,
+                     metric: Metric, sigma: float, tol: float) -> float:
+    """``||G_1 - G_2||`` from the poles ``(T,)``, output ``(T, ny)`` and input ``(T, nu)`` residues of each."""
+    p1, g1, b1 = first
+    p2, g2, b2 = second
     poles = np.concatenate([p1, p2])
     gam = np.concatenate([g1, -g2])
     bet = np.concatenate([b1, b2])
@@ -233,7 +249,64 @@ def _middle_first(i: int, k: int) -> NDArray[np.intp]:
     return j[np.argsort(np.abs(2 * j - (i + k)), kind="stable")]
 
 
-class _Interpolant:
+#: A span's record from which the admissibility at a bound is decided (see :meth:`_Interpolant.profiles`).
+Profile = tuple[Any, ...]
+#: An answer ``(admissible, error)``, or ``None``: the profile (cut at a depth) does not decide it.
+Answer = tuple[bool, float] | None
+
+
+def _screened_answer(profile: Profile, bound: float) -> Answer:
+    """``(admissible, error)`` of a screened profile ``(lower bounds, values, exact worst)`` at ``bound``
+    (``None`` when not rejected by its batches and without the exact worst: a profile cut short)."""
+    tests, values, worst = profile
+    d2 = float(bound) ** 2
+    for r, test in enumerate(tests):
+        if test > d2:
+            return False, float(np.sqrt(max(float(np.max(values[:r + 1])), 0.0)))
+    return None if worst is None else (not worst > bound, worst)
+
+
+def _cumulative_answer(profile: Profile, bound: float) -> Answer:
+    """``(admissible, error)`` of a profile ``(start, batch maxima, complete)`` at ``bound``: rejected at the
+    first batch that brings the running maximum above ``bound``, with that maximum; else its final value
+    (``None`` if the batches were cut short)."""
+    worst, maxima, complete = profile
+    for m in maxima:
+        worst = max(worst, m)
+        if worst > bound:
+            return False, worst
+    return (True, worst) if complete else None
+
+
+class _Checker(Protocol):
+    """What the 1-D criteria call: :meth:`_Spans.admissible` (in process) or :meth:`_Ahead.admissible`."""
+
+    def admissible(self, spans: Sequence[tuple[int, int]],
+                   delta: float) -> dict[tuple[int, int], tuple[bool, float]]: ...  # pragma: no cover
+
+
+class _Spans:
+    """What the 1-D criteria ask of the spans ``(i, k)`` of a line, a family of lines or a tensor axis."""
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float,
+                 depth: int | None = None) -> list[Profile]:  # pragma: no cover
+        raise NotImplementedError
+
+    def answer(self, profile: Profile, bound: float) -> Answer:  # pragma: no cover
+        raise NotImplementedError
+
+    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
+        """Which spans have every point they answer for within ``delta``, with their worst error (admissible
+        ones; 0 without dropped points) or the largest error evaluated on them (rejected ones)."""
+        out = {}
+        for s, pr in zip(spans, self.profiles(spans, delta), strict=True):
+            ans = self.answer(pr, delta)
+            assert ans is not None  # a whole profile decides at its own bound
+            out[s] = ans
+        return out
+
+
+class _Interpolant(_Spans):
     """Interpolation errors ``||G^j - G_interp(M_j)||`` of aligned models, batched over ``(i, j, k)``.
 
     The poles and residues of every grid point are computed once (on first use).  Those of
@@ -357,16 +430,32 @@ class _Interpolant:
         e = self(np.full(j.size, i, dtype=np.intp), j, np.full(j.size, k, dtype=np.intp))
         return {int(a): float(b) for a, b in zip(j, e, strict=True)}
 
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """Which spans have every dropped point within ``delta``, with their worst (or first failing) error.
+    def portable(self) -> _Interpolant:
+        """The same interpolant without the models (what a task on a worker needs: the per-point terms)."""
+        return self.rows(np.arange(self.par.size, dtype=np.intp))
 
-        Returns ``(admissible, error)``: the worst error of an admissible span (0 without dropped
-        points, exactly the value :meth:`span` gives), the largest error evaluated on a rejected one.
-        H2 spans are screened by :meth:`_fast` and only the values that decide are evaluated exactly.
+    def pair(self, i: int, k: int) -> float:
+        """``||G^i - G^k||`` (eq. 13 / 15) from the per-point terms: :func:`modal_difference_norm`'s value."""
+        poles, gam, bet = self.terms()
+        return _difference_norm((poles[i], gam[i], bet[i]), (poles[k], gam[k], bet[k]), metric=self.metric,
+                                sigma=self.sigma, tol=self.tol)
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None = None) -> list[Profile]:
+        """What :meth:`answer` needs to give :meth:`admissible`'s result at any bound up to ``bound``.
+
+        H2 (screened by :meth:`_fast`): per span the largest screened lower bound and value of each
+        batch of points, and the exact worst error unless the span was rejected; Hinf: the largest
+        exact error of each batch (:func:`_cumulative_answer`).  Batches end at the first rejection
+        at ``bound`` (a smaller bound rejects at that batch or before), or after ``depth`` batches
+        (then :meth:`answer` decides only the rejections they show).
         """
         if self.metric == "h2":
-            return self._admissible_screened(spans, delta)
-        return self._admissible_exact(spans, delta)
+            return self._screened_profiles(spans, bound, depth)
+        return self._exact_profiles(spans, bound, depth)
+
+    def answer(self, profile: Profile, bound: float) -> Answer:
+        """:meth:`admissible`'s ``(admissible, error)`` of a span at ``bound`` from its :meth:`profiles` entry."""
+        return _screened_answer(profile, bound) if self.metric == "h2" else _cumulative_answer(profile, bound)
 
     def _self_terms(self) -> tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64]]:
         """Per point: output Grams ``g^H g`` of the terms, squared H2 norms, and ``|g_a| |b_a| / sqrt(r_a)``.
@@ -392,8 +481,12 @@ class _Interpolant:
         w[ok] = (np.linalg.norm(gam, axis=-1) * np.linalg.norm(bet, axis=-1))[ok] / np.sqrt(r[ok])
         return w
 
-    def _fast(self, i: int, k: int, js: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _fast(self, i: int | NDArray[np.intp], k: int | NDArray[np.intp],
+              js: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Squared H2 errors at the points ``js`` of span ``(i, k)``, with a bound on their rounding error.
+
+        ``i`` and ``k`` may also be arrays of the length of ``js``: a span per point (the first points
+        of many spans at once; the products then per point, the same values to rounding).
 
         ``||G^j - G_t||^2 = ||G^j||^2 + ||G_t||^2 - 2 Re <G^j, G_t>``, the output Grams of the
         interpolant and the cross terms formed from products of the point residues (a few matrix
@@ -414,16 +507,23 @@ class _Interpolant:
         s3, t3 = s[:, None, None], t[:, None, None]
         p_t = s[:, None] * poles[i] + t[:, None] * poles[k]
         b_t = s3 * bet[i] + t3 * bet[k]
-        gik = gam[i].conj() @ gam[k].T
-        gg_tt = ((s3 * s3) * ggp[i][half] + (s3 * t3) * (gik + gik.conj().T)[half] + (t3 * t3) * ggp[k][half])
+        many = np.ndim(i) > 0
+        gam_k_t = np.swapaxes(gam[k], -1, -2)
+        gik = gam[i].conj() @ gam_k_t
+        gik_sym = (gik + np.swapaxes(gik.conj(), -1, -2))[..., half, :]
+        gg_tt = ((s3 * s3) * ggp[i][..., half, :] + (s3 * t3) * gik_sym + (t3 * t3) * ggp[k][..., half, :])
         bh = b_t[:, half].conj()
         bb_tt = bh[:, :, None, 0] * b_t[:, None, :, 0]
         for c in range(1, b_t.shape[2]):
             bb_tt += bh[:, :, None, c] * b_t[:, None, :, c]
         den_tt = p_t[:, half].conj()[:, :, None] + (p_t[:, None, :] - 2.0 * sig)
         nh = (nt + 1) // 2
-        gj = gam[js][:, half].conj().reshape(-1, ny)
-        gg_jt = s3 * (gj @ gam[i].T).reshape(js.size, nh, nt) + t3 * (gj @ gam[k].T).reshape(js.size, nh, nt)
+        if many:
+            gj3 = gam[js][:, half].conj()
+            gg_jt = s3 * (gj3 @ np.swapaxes(gam[i], -1, -2)) + t3 * (gj3 @ gam_k_t)
+        else:
+            gj = gam[js][:, half].conj().reshape(-1, ny)
+            gg_jt = s3 * (gj @ gam[i].T).reshape(js.size, nh, nt) + t3 * (gj @ gam_k_t).reshape(js.size, nh, nt)
         bj = bet[js][:, half].conj()
         bb_jt = bj[:, :, None, 0] * b_t[:, None, :, 0]
         for c in range(1, b_t.shape[2]):
@@ -444,49 +544,64 @@ class _Interpolant:
         slack[unstable] = 0.0
         return np.asarray(e2, dtype=float), np.asarray(slack, dtype=float)
 
-    def _admissible_screened(self, spans: Sequence[tuple[int, int]],
-                             delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """:meth:`admissible` with :meth:`_fast` screening, middle first in batches of 1, 2, 4, ... points.
+    def _screened_profiles(self, spans: Sequence[tuple[int, int]], bound: float,
+                           depth: int | None) -> list[Profile]:
+        """:meth:`profiles` with :meth:`_fast` screening, middle first in batches of 1, 2, 4, ... points.
 
-        A span is rejected once a screened error is certainly above ``delta``.  When all its points
-        are screened, the points whose error might exceed ``delta`` or might be the largest are
-        evaluated exactly, so the decision and the worst error are those of exact evaluation.
+        A span is rejected once a screened error is certainly above ``bound``.  When all its points
+        are screened, the points whose error might exceed ``bound`` or might be the largest are
+        evaluated exactly (the largest is among them whatever the bound), so the decision and the
+        worst error are those of exact evaluation.
         """
-        out: dict[tuple[int, int], tuple[bool, float]] = {}
-        d2 = float(delta) ** 2
-        todo: list[tuple[tuple[int, int], NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]] = []
+        if depth == 1:
+            return self._first_points(spans)
+        out: list[Profile] = []
+        d2 = float(bound) ** 2
+        todo: list[tuple[int, int, int, NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]] = []
         for i, k in spans:
             if k <= i + 1:
-                out[(i, k)] = (True, 0.0)
+                out.append(((), (), 0.0))
                 continue
             order = _middle_first(i, k)
             lo, size = 0, 1
             e2s: list[NDArray[np.float64]] = []
             sls: list[NDArray[np.float64]] = []
-            rejected = False
-            while lo < order.size:
+            tests: list[float] = []
+            while lo < order.size and (depth is None or len(tests) < depth):
                 e2, sl = self._fast(i, k, order[lo:lo + size])
                 e2s.append(e2)
                 sls.append(sl)
-                if np.any(e2 - sl > d2):
-                    rejected = True
+                tests.append(float(np.fmax.reduce(e2 - sl)))  # NaN-blind, as np.any(e2 - sl > d2)
+                if tests[-1] > d2:
                     break
                 lo += size
                 size *= 2
-            if rejected:
-                e2 = np.concatenate(e2s)
-                out[(i, k)] = (False, float(np.sqrt(max(float(np.max(e2)), 0.0))))
-                continue
-            todo.append(((i, k), order, np.concatenate(e2s), np.concatenate(sls)))
-        if not todo:
-            return out
-        # Exact values where they decide: possibly above delta, or possibly the largest.
-        err, own = self._batched([(i, k, order[(e2 + sl > d2) | (e2 + sl >= np.max(e2 - sl))])
-                                  for (i, k), order, e2, sl in todo])
-        for n, (key, _order, _e2, _sl) in enumerate(todo):
-            w = float(np.max(err[own == n]))
-            out[key] = (not w > delta, w)
+            out.append((tuple(tests), tuple(float(np.max(e)) for e in e2s), None))
+            if not tests[-1] > d2 and lo >= order.size:
+                todo.append((len(out) - 1, i, k, order, np.concatenate(e2s), np.concatenate(sls)))
+        if todo:
+            # Exact values where they decide: possibly above the bound, or possibly the largest.
+            err, own = self._batched([(i, k, order[(e2 + sl > d2) | (e2 + sl >= np.max(e2 - sl))])
+                                      for _, i, k, order, e2, sl in todo])
+            for n, (pos, *_rest) in enumerate(todo):
+                out[pos] = (*out[pos][:2], float(np.max(err[own == n])))
         return out
+
+    def _first_points(self, spans: Sequence[tuple[int, int]]) -> list[Profile]:
+        """Screened profiles cut at one batch (the middle point of each span), for many spans at once."""
+        ii = np.array([i for i, _ in spans], dtype=np.intp).reshape(-1)
+        kk = np.array([k for _, k in spans], dtype=np.intp).reshape(-1)
+        long = kk > ii + 1
+        e2 = np.zeros(ii.size)
+        sl = np.zeros(ii.size)
+        sel = np.flatnonzero(long)
+        nt = self.terms()[0].shape[1]
+        step = max(1, _BATCH_TERMS // max(1, 2 * nt * nt))
+        for lo in range(0, sel.size, step):
+            q = sel[lo:lo + step]
+            e2[q], sl[q] = self._fast(ii[q], kk[q], (ii[q] + kk[q]) // 2)  # the first of _middle_first
+        return [((float(e2[n] - sl[n]),), (float(e2[n]),), None) if long[n] else ((), (), 0.0)
+                for n in range(ii.size)]
 
     def _batched(self, requests: Sequence[tuple[int, int, NDArray[np.intp]]]
                  ) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -501,42 +616,30 @@ class _Interpolant:
         own = np.repeat(np.arange(len(requests), dtype=np.intp), sizes)
         return self(ii, jj, kk), own
 
-    def _admissible_exact(self, spans: Sequence[tuple[int, int]],
-                          delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """:meth:`admissible` by exact evaluations only.
+    def _exact_profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None) -> list[Profile]:
+        """:meth:`profiles` by exact evaluations only.
 
         Spans are checked together, their points middle first in batches of 1, 2, 4, ... per span;
-        a span is rejected after the first batch with an error above ``delta``.  Returns
-        ``(admissible, error)``: the worst error of an admissible span (0 without dropped points),
-        the largest error evaluated on a rejected one.
+        a span's batches end after the first one with an error above ``bound`` (or after ``depth``).
         """
-        out: dict[tuple[int, int], tuple[bool, float]] = {}
-        alive: list[tuple[tuple[int, int], NDArray[np.intp]]] = []
-        worst: dict[tuple[int, int], float] = {}
-        for i, k in spans:
-            if k <= i + 1:
-                out[(i, k)] = (True, 0.0)
-                continue
-            order = _middle_first(i, k)
-            alive.append(((i, k), order))
-            worst[(i, k)] = -np.inf
+        maxima: list[list[float]] = [[] for _ in spans]
+        alive = [(n, i, k, _middle_first(i, k)) for n, (i, k) in enumerate(spans) if k > i + 1]
+        complete = [True] * len(spans)
         lo, size = 0, 1
         while alive:
-            err, own = self._batched([(i, k, order[lo:lo + size]) for (i, k), order in alive])
-            still = []
-            for n, (key, order) in enumerate(alive):
-                w = max(worst[key], float(np.max(err[own == n])))
-                worst[key] = w
-                if w > delta:
-                    out[key] = (False, w)
-                elif lo + size >= order.size:
-                    out[key] = (True, w)
-                else:
-                    still.append((key, order))
-            alive = still
+            if depth is not None and len(maxima[alive[0][0]]) >= depth:
+                for n, *_rest in alive:
+                    complete[n] = False
+                break
+            err, own = self._batched([(i, k, order[lo:lo + size]) for _, i, k, order in alive])
+            for m, (n, _i, _k, _order) in enumerate(alive):
+                maxima[n].append(float(np.max(err[own == m])))
+            alive = [(n, i, k, order) for n, i, k, order in alive
+                     if not max(maxima[n]) > bound and lo + size < order.size]
             lo += size
             size *= 2
-        return out
+        return [(-np.inf, tuple(m), c) if k > i + 1 else (0.0, (), True)
+                for (i, k), m, c in zip(spans, maxima, complete, strict=True)]
 
 
 @single_blas_thread
@@ -548,8 +651,7 @@ def interpolation_errors(models: Sequence[ModalModel], i: int, k: int, *, metric
     return _Interpolant(models, metric=metric, sigma=sigma, tol=tol).span(i, k)
 
 
-def _optimal(p: int, delta: float, interp: _Interpolant | _LineFamily | _TensorSpans,
-             evaluated: dict[tuple[int, int], float]) -> list[int] | None:
+def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
     """Fewest retained points (shortest path over admissible spans), ties by the smaller worst error.
 
     Same result as relaxing ``best[k]`` over every ``i < k`` in increasing order with the
@@ -560,6 +662,8 @@ def _optimal(p: int, delta: float, interp: _Interpolant | _LineFamily | _TensorS
     count = [1] + [p + 1] * (p - 1)
     worst = [0.0] + [float("inf")] * (p - 1)
     pred = [-1] * p
+    if isinstance(interp, _Ahead):
+        interp.count = count  # what it computes ahead follows the counts found so far
     for k in range(1, p):
         levels: dict[int, list[int]] = {}
         for i in range(k):
@@ -608,7 +712,7 @@ def _optimal(p: int, delta: float, interp: _Interpolant | _LineFamily | _TensorS
 
 
 # ------------------------------------------------------------------------------------- N-D grids
-class _LineFamily:
+class _LineFamily(_Spans):
     """Spans along one axis of an N-D grid, admissible when they are on every line of the family.
 
     A line is the sequence of points along the axis with the other indices fixed; the family holds
@@ -619,23 +723,38 @@ class _LineFamily:
     def __init__(self, lines: Sequence[_Interpolant]) -> None:
         self.lines = lines
 
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        out = {s: (True, 0.0) for s in spans}
+    def portable(self) -> _LineFamily:
+        """The same lines without their models (see :meth:`_Interpolant.portable`)."""
+        return _LineFamily([line.portable() for line in self.lines])
+
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None = None) -> list[Profile]:
+        """Per span the profiles of its lines in order, up to the first line that rejects it at ``bound``
+        (or that its profile, cut at ``depth``, does not decide)."""
+        out: dict[tuple[int, int], list[Profile]] = {s: [] for s in spans}
         todo = list(spans)
         for line in self.lines:
             if not todo:
                 break
-            res = line.admissible(todo, delta)
-            for s in todo:
-                ok, e = res[s]
-                out[s] = (out[s][0] and ok, max(out[s][1], e))
-            todo = [s for s in todo if out[s][0]]
-        return out
+            for s, pr in zip(todo, line.profiles(todo, bound, depth), strict=True):
+                out[s].append(pr)
+            todo = [s for s in todo if (line.answer(out[s][-1], bound) or (False, 0.0))[0]]
+        return [tuple(out[s]) for s in spans]
+
+    def answer(self, profile: Profile, bound: float) -> Answer:
+        """Admissible on every line, with the largest error over the lines checked (up to the first rejection)."""
+        ok, worst = True, 0.0
+        for line, pr in zip(self.lines, profile, strict=False):
+            ans = line.answer(pr, bound)
+            if ans is None:
+                return None
+            ok, worst = ok and ans[0], max(worst, ans[1])
+            if not ans[0]:
+                break
+        return ok, worst
 
     def pair(self, i: int, k: int) -> float:
         """``max`` over the lines of ``||G^i - G^k||`` (eq. 13 / 15 on every line)."""
-        return max(modal_difference_norm(line.models[i], line.models[k], metric=line.metric, sigma=line.sigma,
-                                         tol=line.tol) for line in self.lines)
+        return max(line.pair(i, k) for line in self.lines)
 
 
 def _lines(interp: _Interpolant, grid: ParameterGrid, axis: int,
@@ -648,22 +767,22 @@ def _lines(interp: _Interpolant, grid: ParameterGrid, axis: int,
     return _LineFamily([interp.line(row, grid.values[axis]) for row in block])
 
 
-def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str) -> list[int]:
-    """The 1-D criterion on one axis, every span checked on every line of ``family``."""
+def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str, executor: Executor) -> list[int]:
+    """The 1-D criterion on one axis, every span checked on every line of ``family`` (ahead on a cluster)."""
     if p == 1:
         return [0]
     scratch: dict[tuple[int, int], float] = {}
+    checker = _ahead(family, delta, executor, p, criterion)
     if criterion == "agssd":
-        return _agssd_published(p, delta, family.pair)
+        return _agssd_published(p, delta, checker.pair)
     if criterion == "interpolation":
-        return _greedy(p, delta, family, scratch)
-    retained = _optimal(p, delta, family, scratch)
+        return _greedy(p, delta, checker, scratch)
+    retained = _optimal(p, delta, checker, scratch)
     assert retained is not None  # every span of two neighbours is admissible on lines
     return retained
 
 
-def _greedy(p: int, delta: float, interp: _Interpolant | _LineFamily,
-            evaluated: dict[tuple[int, int], float]) -> list[int]:
+def _greedy(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int]:
     """The ``"interpolation"`` criterion: from each retained point, the farthest admissible span."""
     retained = [0]
     i = 0
@@ -744,7 +863,7 @@ def _tensor_errors(interp: _Interpolant, grid: ParameterGrid, retained: Sequence
     return _errors_at(interp, pts, corners, weights, executor)
 
 
-class _TensorSpans:
+class _TensorSpans(_Spans):
     """Spans along the axis ``big`` of a tensor sub-grid whose other axes keep ``others``.
 
     Span ``(i, k)`` is admissible when every point with its ``big`` index strictly between ``i``
@@ -784,25 +903,174 @@ class _TensorSpans:
         corners, weights = _cells(self.grid, self._retained(i, i), pts)
         return bool(np.all(self.interp.cell_errors(pts, corners, weights) <= delta))
 
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        out: dict[tuple[int, int], tuple[bool, float]] = {}
+    def profiles(self, spans: Sequence[tuple[int, int]], bound: float, depth: int | None = None) -> list[Profile]:
+        """Per span the largest error of its middle slice and of the rest (the rest only when the middle
+        slice is within ``bound`` and ``depth`` is not 1): most inadmissible spans are rejected by the first part."""
+        out: list[Profile] = []
         for i, k in spans:
             pts = self._points(i, k)
-            worst = 0.0
-            ok = True
-            # middle slice first, then the rest: most inadmissible spans are rejected by the first batch
+            maxima: list[float] = []
             first = self.slices.shape[1] if k > i + 1 else pts.size
-            for part in (pts[:first], pts[first:]):
-                if part.size == 0:
-                    continue
-                corners, weights = _cells(self.grid, self._retained(i, k), part)
-                err = self.interp.cell_errors(part, corners, weights)
-                worst = max(worst, float(np.max(err)))
-                if worst > delta:
-                    ok = False
+            parts = [part for part in (pts[:first], pts[first:]) if part.size]
+            for part in parts:
+                if depth is not None and len(maxima) >= depth:
                     break
-            out[(i, k)] = (ok, worst)
+                corners, weights = _cells(self.grid, self._retained(i, k), part)
+                maxima.append(float(np.max(self.interp.cell_errors(part, corners, weights))))
+                if max(0.0, *maxima) > bound:
+                    break
+            out.append((0.0, tuple(maxima), len(maxima) == len(parts)))
         return out
+
+    def answer(self, profile: Profile, bound: float) -> Answer:
+        """``(admissible, error)`` at ``bound`` (:func:`_cumulative_answer`)."""
+        return _cumulative_answer(profile, bound)
+
+
+def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bound: float,
+                   depth: int | None) -> list[Profile]:
+    """One task of :class:`_Ahead`: the profiles of a part of the spans."""
+    return checker.profiles(spans, bound, depth)
+
+
+def _tensor_profiles(interp: _Interpolant, grid: ParameterGrid, big: int, others: Sequence[Sequence[int]],
+                     spans: Sequence[tuple[int, int]], bound: float, depth: int | None) -> list[Profile]:
+    """One task of :class:`_Ahead` on a tensor axis (the spans object built on the worker from shared parts)."""
+    return _TensorSpans(interp, grid, big, others).profiles(spans, bound, depth)
+
+
+def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, int]]) -> list[float]:
+    """One task of :class:`_Ahead` for AGSSD: ``checker.pair(i, k)`` of a part of the pairs."""
+    return [checker.pair(i, k) for i, k in spans]
+
+
+#: Spans per stage of the ``"optimal"`` search on a cluster (a stage's tasks share them), and the
+#: number of end points ``k`` a stage covers at most (``max(STAGE_POINTS, p // STAGE_POINTS)``; the
+#: counts of the programme are known before them).
+SPANS_PER_STAGE = 1 << 14
+STAGE_POINTS = 24
+#: Batches of points per span that a stage of the ``"optimal"`` search evaluates: the middle point (on a line
+#: all spans' at once; the bulk of the spans the search asks about are rejected by it).
+OPTIMAL_DEPTH = 1
+
+
+class _Ahead:
+    """A span checker whose work runs ahead of the sequential search, in stages of tasks on a cluster.
+
+    When the search asks about a span not computed yet, a stage computes it together with those the
+    search will ask about next (``plan``):
+
+    * ``"all-before"``: the ``"optimal"`` dynamic programme asks, at each ``k``, about spans
+      ``(i, k)`` for most ``i < k``, nearly all of them rejected by their first points, at bounds
+      below ``delta`` once it has found one span.  A stage: every ``(i, k')``, ``i < k'``, for the
+      next ``k'`` up to :data:`SPANS_PER_STAGE` spans, each only to :data:`OPTIMAL_DEPTH` batches of
+      points; the spans these do not decide at the bound asked (the few that may win) are checked
+      here, as in process.
+    * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
+      ``i``, at ``delta``.  A stage: ``(i, k)`` to ``(i, k + w - 1)`` whole, ``w`` twice the longest
+      span asked about so far (at least two per part).
+
+    Profiles are computed at ``delta``, the largest bound the search uses, and the checker's
+    ``answer`` gives from them exactly what it computes at the bound asked, so the search decides as
+    in process (it computes some spans it does not ask about).  :meth:`pair` gives AGSSD's
+    distances instead (``task`` :func:`_pair_norms`).
+
+    Parameters
+    ----------
+    checker : _Spans
+        The client's checker (its ``answer`` decides; it checks what the profiles leave open).
+    delta : float
+        The criterion's bound.
+    executor : Executor
+        Where the stages run (``executor.parts`` cuts a stage into tasks).
+    p : int
+        Number of indices on the axis.
+    plan : {"all-before", "extend"}
+    task : callable
+        :func:`_span_profiles`, :func:`_tensor_profiles` or :func:`_pair_norms`, called with ``spans``
+        (a part), ``bound`` and ``depth`` (not for pairs) and ``shared``.
+    shared : dict
+        The task's other keyword arguments (the checker without its models, ...): sent to every
+        worker once.
+    """
+
+    def __init__(self, checker: _Spans, delta: float, executor: Executor, p: int, plan: str,
+                 task: Callable[..., list[Any]], shared: dict[str, Any]) -> None:
+        self.checker, self.delta, self.executor, self.p, self.plan = checker, float(delta), executor, p, plan
+        self.task, self.shared = task, shared
+        self.longest = 1
+        #: The dynamic programme's counts of retained points (its own list, set by :func:`_optimal`).
+        self.count: list[int] = []
+        self.cache: dict[tuple[int, int], Any] = {}
+        #: Spans asked about, and how many of them the client checked itself (profiles that did not decide).
+        self.asked = self.checked_here = 0
+
+    def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+        i, k = asked[0]
+        if self.plan == "extend":
+            self.longest = max(self.longest, k - i)
+            w = max(2 * self.longest, 2 * len(self.executor.parts(self.p)))
+            keys = [(i, q) for q in range(k, min(self.p, k + w))]
+        else:
+            # The programme asks at k' about the i whose count is below count[k'] (up to the level
+            # that has an admissible span).  Expect count[k'] = count[k - 1] (the points of a run of
+            # equal counts are many, its ends few): the i < k of count[k - 1] are left out unless
+            # asked about now (then the run has ended at k).
+            if self.count and k > 0:
+                known = np.asarray(self.count[:k])
+                level = max(int(known[-1]) - 1, *(self.count[a] for a, _ in asked))
+                near = np.flatnonzero(known <= level)
+            else:
+                near = np.arange(k)
+            keys = []
+            for q in range(k, min(self.p, k + max(STAGE_POINTS, self.p // STAGE_POINTS))):
+                keys += [(int(a), q) for a in near] + [(a, q) for a in range(k, q)]
+                if len(keys) >= SPANS_PER_STAGE:
+                    break
+        return keys + [s for s in asked if s not in set(keys)]
+
+    def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
+        if any(s not in self.cache for s in asked):
+            keys = self._keys(asked)
+            parts = self.executor.parts(len(keys))
+            how = {} if self.task is _pair_norms else {
+                "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
+            res = self.executor.map(self.task, {"spans": [keys[s] for s in parts]}, stage="grid reduction",
+                                    **how, **self.shared)
+            self.cache = dict(zip(keys, itertools.chain.from_iterable(res), strict=True))
+        return [self.cache[s] for s in asked]
+
+    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
+        """:meth:`_Spans.admissible` of the checker at ``delta`` (at most the criterion's bound)."""
+        if delta > self.delta:
+            raise ValueError(f"bound {delta} above the profiles' {self.delta}")
+        out: dict[tuple[int, int], tuple[bool, float]] = {}
+        open_: list[tuple[int, int]] = []
+        for s, pr in zip(spans, self._get(spans), strict=True):
+            ans = self.checker.answer(pr, delta)
+            if ans is None:
+                open_.append(s)
+            else:
+                out[s] = ans
+        if open_:
+            out.update(self.checker.admissible(open_, delta))
+        self.asked += len(spans)
+        self.checked_here += len(open_)
+        return {s: out[s] for s in spans}
+
+    def pair(self, i: int, k: int) -> float:
+        """AGSSD's distance ``||G^i - G^k||`` (with ``task`` :func:`_pair_norms`)."""
+        return float(self._get([(i, k)])[0])
+
+
+def _ahead(checker: _Interpolant | _LineFamily, delta: float, executor: Executor, p: int,
+           criterion: str) -> _Interpolant | _LineFamily | _Ahead:
+    """``checker`` itself in process; on a cluster an :class:`_Ahead` for the criterion's search."""
+    if not executor.remote:
+        return checker
+    task = _pair_norms if criterion == "agssd" else _span_profiles
+    return _Ahead(checker, delta, executor, p, "all-before" if criterion == "optimal" else "extend", task,
+                  {"checker": checker.portable()})
 
 
 #: Largest number of sub-grids of the smaller axes that ``"optimal"`` enumerates on an N-D grid.
@@ -836,7 +1104,7 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
     ends = [[0, n - 1] if n > 1 else [0] for n in shape]
     lower = []
     for a in range(grid.ndim):
-        corner_lines = _lines(interp, grid, a, ends)
+        corner_lines = _ahead(_lines(interp, grid, a, ends), delta, executor, shape[a], "optimal")
         scratch: dict[tuple[int, int], float] = {}
         best_line = _optimal(shape[a], delta, corner_lines, scratch) if shape[a] > 1 else [0]
         assert best_line is not None
@@ -849,6 +1117,7 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
                         f"{max_enumeration}); use criterion 'interpolation', or a larger max_enumeration")
     choices.sort(key=lambda c: math.prod(len(s) for a, s in enumerate(c) if a != big))
     best: tuple[int, float, list[list[int]]] | None = None
+    shared = {"interp": interp.portable(), "grid": grid, "big": big} if executor.remote else {}
     for others in choices:
         size = math.prod(len(s) for a, s in enumerate(others) if a != big)
         if best is not None and lower[big] * size > best[0]:
@@ -857,7 +1126,9 @@ def _optimal_tensor(interp: _Interpolant, grid: ParameterGrid, delta: float,
         if not spans.node_ok(0, delta):
             continue
         scratch = {}
-        path = _optimal(shape[big], delta, spans, scratch)
+        checker: _Checker = _Ahead(spans, delta, executor, shape[big], "all-before", _tensor_profiles,
+                                 {**shared, "others": others}) if executor.remote else spans
+        path = _optimal(shape[big], delta, checker, scratch)
         if path is None:
             continue
         retained = [list(o) for o in others]
@@ -906,7 +1177,7 @@ def _reduce_tensor(models: Sequence[ModalModel], grid: ParameterGrid, *, delta: 
     if criterion == "optimal":
         retained = _optimal_tensor(interp, grid, float(delta), max_enumeration, executor)
         return retained, _tensor_errors(interp, grid, retained, executor)
-    retained = [_axis_criterion(_lines(interp, grid, a), n, float(delta), criterion)
+    retained = [_axis_criterion(_lines(interp, grid, a), n, float(delta), criterion, executor)
                 for a, n in enumerate(grid.shape)]
     if criterion == "interpolation":
         return _refine(interp, grid, retained, float(delta), executor)
@@ -944,8 +1215,9 @@ def agssd(aligned: AlignmentResult | Sequence[ModalModel], *, delta: float, metr
         ``"optimal"`` on several axes: the largest number of index sets of the shorter axes it
         enumerates before it refuses (GridError) rather than take longer.
     executor : Executor, keyword-only
-        Where the interpolation errors at the dropped points of a candidate sub-grid (N-D: per cell)
-        and of the result are computed, in parts (:mod:`.distributed`; in process by default).
+        Where the search's span checks or distances (see *Cost* in the module documentation), the
+        interpolation errors at the dropped points of a candidate sub-grid (N-D: per cell) and of the
+        result are computed, in parts (:mod:`.distributed`; in process by default).
 
     Returns
     -------
@@ -974,18 +1246,19 @@ def agssd(aligned: AlignmentResult | Sequence[ModalModel], *, delta: float, metr
     evaluated: dict[tuple[int, int], float] = {}
     interp = _Interpolant(models, metric=metric, sigma=sig, tol=tol)
 
+    checker = _ahead(interp, delta, executor, p, criterion)
     if p == 1:
         retained = [0]
     elif criterion == "agssd":
         def pair(i: int, k: int) -> float:
             if (i, k) not in evaluated:
-                evaluated[(i, k)] = modal_difference_norm(models[i], models[k], metric=metric, sigma=sig, tol=tol)
+                evaluated[(i, k)] = checker.pair(i, k)
             return evaluated[(i, k)]
         retained = _agssd_published(p, float(delta), pair)
     elif criterion == "interpolation":
-        retained = _greedy(p, delta, interp, evaluated)
+        retained = _greedy(p, delta, checker, evaluated)
     else:
-        path = _optimal(p, delta, interp, evaluated)
+        path = _optimal(p, delta, checker, evaluated)
         assert path is not None  # a span of two neighbours drops nothing: every point is reachable
         retained = path
     spans = [(i, k) for i, k in itertools.pairwise(retained) if k > i + 1]

@@ -83,7 +83,7 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
                source_hash: str | None = None, progress: Progress = _noop,
                allow_inconsistent: bool = False, scheduler: str | None = None, workers: int | None = None,
                connect_timeout: float = CONNECT_TIMEOUT_S, real_modes: RealModes = "auto",
-               mode_names: Sequence[Sequence[str]] = ()) -> BuildResult:
+               mode_names: Sequence[Sequence[str]] = (), source_file: str | None = None) -> BuildResult:
     """Run the whole offline pipeline on a model set.
 
     Parameters
@@ -126,6 +126,10 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
         point (flat order; their character is then checked along the grid), one row for the first
         point, or none (``"mode k (w rad/s)"``); see :func:`.with_mode_names`.  The grid keeps
         the names of its modes when they were given.
+    source_file : str, optional, keyword-only
+        The model-set file ``models`` was loaded from.  On a cluster whose workers all read the same
+        set there, they read their points from it instead of getting the models from here
+        (:meth:`.DaskExecutor.read_models`).
 
     Returns
     -------
@@ -139,6 +143,8 @@ def build_grid(models: ModelSet, *, norm: Metric = "h2", delta: float, criterion
     if (n_modes is None) == (energy is None):
         raise InvalidValueError("give exactly one of n_modes and energy")
     with open_executor(scheduler=scheduler, workers=workers, progress=progress, timeout=connect_timeout) as ex:
+        if source_file is not None:
+            ex.read_models(models, source_file)
         modal = modal_form_set(models, executor=ex)
         aligned = with_mode_names(align_modes(modal, metric=norm, sigma=sigma, strategy=strategy, grid=models.grid,
                                               executor=ex, real_modes=real_modes), mode_names)

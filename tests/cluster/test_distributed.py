@@ -31,9 +31,16 @@ from threadpoolctl import threadpool_limits
 from lpv_model_server import ModelSet, align_modes
 from lpv_model_server.alignment import AlignmentResult
 from lpv_model_server.cli.grid import main
-from lpv_model_server.distributed import IN_PROCESS, TASKS_PER_WORKER, ClusterError, Executor, open_executor
+from lpv_model_server.distributed import (
+    IN_PROCESS,
+    TASKS_PER_WORKER,
+    ClusterError,
+    DaskExecutor,
+    Executor,
+    open_executor,
+)
 from lpv_model_server.gridding import GridReduction, agssd
-from lpv_model_server.io import load_model_set, save_grid
+from lpv_model_server.io import load_model_set, save_grid, save_model_set
 from lpv_model_server.physics import generate_model_set, load_wing
 from lpv_model_server.pipeline import BuildResult, build_grid, summary
 
@@ -241,9 +248,9 @@ def test_unreachable_scheduler_is_one_error_line_within_the_timeout(gtm: tuple[P
     assert len(err) == 1 and err[0].startswith("ERROR: Dask scheduler address 'tpc://127.0.0.1:1': unknown")
 
 
-def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None:
-    # A worker on an older checkout of the package (a copy of its source with another version number),
-    # in which control is not importable (blocked in the worker's own interpreter by a preload module).
+def _old_checkout(tmp_path: Path) -> tuple[dict[str, str], str]:
+    """A worker's environment and preload option: an older checkout of the package (a copy of its source with
+    another version number), in which control is not importable (blocked in the worker's interpreter)."""
     import lpv_model_server
 
     src = Path(lpv_model_server.__file__).parent
@@ -252,9 +259,16 @@ def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None
     (old / "lpv_model_server" / "_version.py").write_text('__version__ = "0.0.1"\n')
     block = tmp_path / "no_control.py"
     block.write_text("import sys\n\nsys.modules['control'] = None  # import control raises ImportError\n")
+    return {"PYTHONPATH": str(old)}, str(block)
+
+
+def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None:
+    import lpv_model_server
+
+    env, block = _old_checkout(tmp_path)
     cl = _start_scheduler(tmp_path)
     try:
-        cl.add_worker("old", {"PYTHONPATH": str(old)}, "--preload", str(block))
+        cl.add_worker("old", env, "--preload", block)
         cl.wait_for_workers(1)
         ms, _ = smooth_set(p=6, m=3)
         with pytest.raises(ClusterError) as err:
@@ -264,3 +278,122 @@ def test_worker_with_other_versions_is_named(tmp_path: Path, smooth_set) -> None
     msg = str(err.value)
     assert f"lpv_model_server 0.0.1 (client {lpv_model_server.__version__})" in msg
     assert "control missing" in msg and "worker tcp://127.0.0.1:" in msg and "\n" not in msg
+
+
+@pytest.fixture(scope="module")
+def local_pair() -> Iterator[tuple[Executor, list[tuple[str, int, int]]]]:
+    """A local cluster of two worker processes, and the progress calls of its executor."""
+    calls: list[tuple[str, int, int]] = []
+    with open_executor(workers=2, progress=lambda stage, done, total: calls.append((stage, done, total))) as ex:
+        yield ex, calls
+
+
+def _same_reduction(got: GridReduction, ref: GridReduction) -> None:
+    assert got.retained == ref.retained and got.retained_axes == ref.retained_axes
+    assert got.max_error_point == ref.max_error_point
+    for a, b in ((got.dropped_errors, ref.dropped_errors), (got.evaluated, ref.evaluated)):
+        assert a.keys() == b.keys()
+        assert all(a[key] == pytest.approx(b[key], rel=1e-12, abs=0) for key in b)
+
+
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+def test_grid_reduction_search_on_workers_equals_in_process(local_pair: tuple[Executor, list[tuple[str, int, int]]],
+                                                            criterion: str, metric: str, smooth_set,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    # The search's span profiles (or AGSSD's distances) run as tasks, in stages small enough here that the
+    # optimal search needs several; the client's search must decide exactly as in process.
+    from lpv_model_server import gridding
+
+    monkeypatch.setattr(gridding, "SPANS_PER_STAGE", 60)
+    ex, calls = local_pair
+    ms, _ = smooth_set(p=40, m=4, unstable_mode=True)
+    aligned = _in_process(align_modes, ms, metric=metric)
+    delta = {("h2", "agssd"): 2.0, ("hinf", "agssd"): 1.0}.get((metric, criterion), 0.1)  # 25, 31 or 6 points
+    ref = _in_process(agssd, aligned, delta=delta, metric=metric, criterion=criterion)
+    calls.clear()
+    got = agssd(aligned, delta=delta, metric=metric, criterion=criterion, executor=ex)
+    _same_reduction(got, ref)
+    assert 2 < len(ref.retained) < len(ms) - 5 and ref.evaluated  # a search that had something to decide
+    stages = [total for stage, done, total in calls if stage == "grid reduction" and done == total]
+    assert len(stages) >= (3 if criterion == "optimal" else 2)  # several stages of tasks, not one
+
+
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+def test_nd_grid_reduction_search_on_workers_equals_in_process(
+        local_pair: tuple[Executor, list[tuple[str, int, int]]], criterion: str) -> None:
+    # 2-D: the per-line criteria on both axes, the refinement's cells, the optimal tensor search's spans.
+    ms = modal_set({"mach": np.linspace(0.5, 0.9, 9).tolist(), "alt": [0.0, 2e3, 4e3, 6e3, 8e3]})
+    ex, calls = local_pair
+    aligned = _in_process(align_modes, ms, metric="h2")
+    delta = 4.0 if criterion == "agssd" else 0.02  # a neighbour distance, an interpolation error
+    ref = _in_process(agssd, aligned, delta=delta, criterion=criterion)
+    calls.clear()
+    got = agssd(aligned, delta=delta, criterion=criterion, executor=ex)
+    _same_reduction(got, ref)
+    assert any(len(r) < n for r, n in zip(ref.retained_axes, ms.grid.shape, strict=True)) and ref.dropped_errors
+    assert any(stage == "grid reduction" for stage, _, _ in calls)
+
+
+def test_worker_joining_with_other_versions_during_a_build_is_named(tmp_path: Path) -> None:
+    # The start-up check sees one good worker; then a worker of the old checkout joins and the good one
+    # leaves, so the next tasks run on the newcomer: each task checks its worker's versions first.
+    import lpv_model_server
+
+    env, block = _old_checkout(tmp_path)
+    cl = _start_scheduler(tmp_path)
+    try:
+        good = cl.add_worker("good")
+        cl.wait_for_workers(1)
+        with open_executor(scheduler=cl.address) as ex:
+            assert ex.map(str, {"object": [1, 2, 3]}, stage="before") == ["1", "2", "3"]
+            with pytest.raises(TypeError, match="keyword"):  # the function's own exception, as it is
+                ex.map(abs, {"x": [-1]}, stage="abs(x=-1)")
+            cl.add_worker("late", env, "--preload", block)
+            cl.wait_for_workers(2)
+            good.terminate()
+            good.wait(timeout=30)
+            with pytest.raises(ClusterError) as err:
+                ex.map(str, {"object": [1, 2, 3]}, stage="after")
+    finally:
+        cl.stop()
+    msg = str(err.value)
+    assert "worker tcp://127.0.0.1:" in msg and "joined after the build started" in msg
+    assert f"lpv_model_server 0.0.1 (client {lpv_model_server.__version__})" in msg and "control missing" in msg
+
+
+def test_workers_read_the_models_from_the_file(cluster: Cluster, gtm: tuple[Path, ModelSet], tmp_path: Path) -> None:
+    # The workers share this machine's file system: each reads the model-set file once, and tasks get
+    # (file, hash, point) instead of models; a file with another set is refused and the models are scattered.
+    from lpv_model_server.modal import modal_form_set
+
+    path, ms = gtm
+    ref = _in_process(modal_form_set, ms)
+    other = tmp_path / "other.npz"
+    save_model_set(generate_model_set(load_wing("gtm-like"), mach=(0.5, 0.6, 0.7)), other)
+    with open_executor(scheduler=cluster.address) as ex:
+        assert isinstance(ex, DaskExecutor)
+        assert ex.read_models(ms, str(path)) and ex.file_problems == []
+        got = modal_form_set(ms, executor=ex)
+        assert ex.scattered == 0
+    with open_executor(scheduler=cluster.address) as ex2:
+        assert isinstance(ex2, DaskExecutor)
+        assert not ex2.read_models(ms, str(other))
+        assert len(ex2.file_problems) == 2 and all("holds another model set" in why for why in ex2.file_problems)
+        again = modal_form_set(ms, executor=ex2)
+        assert ex2.scattered == len(ms)
+    for a, b, c in zip(got, again, ref, strict=True):
+        for x in "abcde":
+            assert np.array_equal(getattr(a.model, x), getattr(c.model, x))
+            assert np.array_equal(getattr(b.model, x), getattr(c.model, x))
+
+
+def test_local_workers_keep_freed_memory(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
+    # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536, which made the search's span profiles
+    # 3 to 4 times slower than in process (page faults on every large temporary); a local cluster raises it.
+    from lpv_model_server.distributed import MALLOC_TRIM_BYTES
+
+    ex, _ = local_pair
+    assert isinstance(ex, DaskExecutor)
+    found = ex.client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")
+    assert len(found) == 2 and set(found.values()) == {str(MALLOC_TRIM_BYTES)}
