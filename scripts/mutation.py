@@ -1,21 +1,25 @@
 """Mutation testing of the numerical core with mutmut, and its per-module scores.
 
-mutmut's settings are in pyproject.toml (``[tool.mutmut]``).  It runs in a staging directory
+mutmut's settings are in pyproject.toml (``[tool.mutmut]``).  Each module is run on its own, with the
+narrowest test selection that covers it (:data:`MODULES`), in a staging directory of its own
 (git-ignored) where ``lpv_model_server/`` links to the package and ``tests/`` to the test tree, so
 that the mutated copy (``<staging>/mutants/``) is what the tests import:
 
-* ``.mutation/`` with the working tree's tests (the default);
-* ``.mutation-<rev>/`` with the tests of a git revision (``--base REV``: the score of an older suite
-  on today's code, e.g. before tests were added).
+* ``.mutation/<module>/`` with the working tree's tests (the default);
+* ``.mutation-<rev>/<module>/`` with the tests of a git revision (``--base REV``: the score of an
+  older suite on today's code, e.g. before tests were added).
 
-Results are kept in the staging directory: a run tests only the mutants not yet tested, so an
-interrupted run resumes; ``--retest-survivors`` tests the survivors again (after adding tests), and
+The staging directory's ``pyproject.toml`` is the project's with ``[tool.mutmut]``'s
+``only_mutate`` and ``pytest_add_cli_args_test_selection`` set to the module and its tests; mutmut
+keeps, per mutant, only the tests of that selection that reach the mutated function.  Results are
+kept in the staging directory: a run tests only the mutants not yet tested, so an interrupted run
+resumes; ``--retest-survivors`` tests the survivors again (after adding tests), and
 ``--survivors-of REV`` tests, with the working tree's tests, only the mutants that survived the suite
 of REV (a suite that gains tests kills a superset), reporting the scores of both suites.  The
 NumPy Hinf code is the one mutated, so the tests run with ``LPV_MODEL_SERVER_JIT=0`` (the compiled
 kernels are checked against it in tests/core/test_hinf_kernels.py, which is not part of the run).
 Survivors are listed with ``--report --survivors`` and shown with
-``cd <staging> && ../.venv/bin/mutmut show NAME``.
+``cd <staging>/<module> && ../../.venv/bin/mutmut show NAME``.
 """
 
 from __future__ import annotations
@@ -23,16 +27,36 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tarfile
 import time
+import tomllib
 from collections import Counter
 from io import BytesIO
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-MODULES = ("schedule", "reduction", "simulate", "modal", "parameter_grid", "gridding", "alignment", "norms")
+#: Each core module and the narrowest test selection that covers it (paths relative to the root):
+#: the files whose tests call the module directly, so that a surviving mutant costs seconds, not the
+#: whole suite.  A test file outside a module's selection may kill more of its mutants; the score is
+#: that of this selection.
+MODULES: dict[str, tuple[str, ...]] = {
+    "alignment": ("tests/core/test_alignment.py", "tests/core/test_alignment_nd.py", "tests/core/test_options.py",
+                  "tests/core/test_sigma_references.py"),
+    "norms": ("tests/core/test_norms.py", "tests/core/test_sigma_references.py"),
+    "parameter_grid": ("tests/core/test_parameter_grid.py", "tests/core/test_parameter_grid_properties.py",
+                       "tests/io/test_io_nd.py"),
+    "gridding": ("tests/core/test_gridding.py", "tests/core/test_gridding_nd.py", "tests/core/test_boundaries.py",
+                 "tests/core/test_sigma_references.py", "tests/core/test_options.py"),
+    "modal": ("tests/core/test_modal.py", "tests/core/test_modal_blocks.py", "tests/io/test_io_mode_names.py"),
+    "reduction": ("tests/core/test_reduction.py", "tests/core/test_reduction_edges.py", "tests/core/test_boundaries.py",
+                  "tests/core/test_sigma_references.py", "tests/core/test_options.py"),
+    "schedule": ("tests/core/test_schedule.py", "tests/core/test_schedule_edges.py", "tests/core/test_serving.py",
+                 "tests/io/test_io_grid_file.py", "tests/io/test_io_nd.py"),
+    "simulate": ("tests/core/test_simulate.py", "tests/core/test_simulate_edges.py"),
+}
 #: mutmut's exit codes (mutmut/stats.py): 1 and 3 killed, 0 survived, 5 and 33 no test reaches the
 #: mutant, 36 and the CPU-limit signals timeout (counted as killed), None not yet tested.
 KILLED = {1, 3}
@@ -40,24 +64,48 @@ TIMEOUT = {36, 24, -24, 152, 255}
 NO_TESTS = {5, 33}
 
 
-def staging(base: str | None) -> Path:
-    """The staging directory, created or refreshed (links; the tests of ``base`` exported once)."""
+def staging(base: str | None, module: str) -> Path:
+    """The staging directory of ``module``, created or refreshed (links, its ``pyproject.toml``; the
+    tests of ``base`` exported once)."""
     if base is None:
-        work = ROOT / ".mutation"
-        work.mkdir(exist_ok=True)
-        _link(work / "tests", Path("../tests"))
+        top = ROOT / ".mutation"
+        top.mkdir(exist_ok=True)
+        _link(top / "tests", Path("../tests"))
     else:
         rev = subprocess.run(["git", "rev-parse", "--short", base], cwd=ROOT, check=True, capture_output=True,
                              text=True).stdout.strip()
-        work = ROOT / f".mutation-{rev}"
-        work.mkdir(exist_ok=True)
-        if not (work / "tests").is_dir():
+        top = ROOT / f".mutation-{rev}"
+        top.mkdir(exist_ok=True)
+        if not (top / "tests").is_dir():
             tar = subprocess.run(["git", "archive", rev, "tests"], cwd=ROOT, check=True, capture_output=True).stdout
             with tarfile.open(fileobj=BytesIO(tar)) as tf:
-                tf.extractall(work, filter="data")
-    _link(work / "lpv_model_server", Path("../lpv_model_server/lpv_model_server"))
-    _link(work / "pyproject.toml", Path("../pyproject.toml"))
+                tf.extractall(top, filter="data")
+    work = top / module
+    work.mkdir(exist_ok=True)
+    _link(work / "tests", Path("../tests"))
+    _link(work / "lpv_model_server", Path("../../lpv_model_server/lpv_model_server"))
+    text = _pyproject(module)
+    target = work / "pyproject.toml"
+    if target.is_symlink():
+        target.unlink()
+    if not target.exists() or target.read_text() != text:
+        target.write_text(text)
     return work
+
+
+def _pyproject(module: str) -> str:
+    """The project's ``pyproject.toml`` with ``[tool.mutmut]`` narrowed to ``module`` and its tests."""
+    text = (ROOT / "pyproject.toml").read_text()
+    settings = dict(tomllib.loads(text)["tool"]["mutmut"])
+    settings["only_mutate"] = [f"lpv_model_server/{module}.py"]
+    settings["pytest_add_cli_args_test_selection"] = [*MODULES[module], "--ignore=tests/core/test_hinf_kernels.py"]
+    # JSON strings, lists and booleans are TOML values.
+    section = "[tool.mutmut]\n" + "".join(f"{key} = {json.dumps(value)}\n" for key, value in settings.items())
+    start = re.search(r"^\[tool\.mutmut\]\s*$", text, re.MULTILINE)
+    if start is None:
+        raise RuntimeError("pyproject.toml: no [tool.mutmut] section")
+    end = re.compile(r"^\[", re.MULTILINE).search(text, start.end())
+    return text[:start.start()] + section + ("\n" + text[end.start():] if end else "")
 
 
 def _link(path: Path, target: Path) -> None:
@@ -69,11 +117,9 @@ def _link(path: Path, target: Path) -> None:
 
 
 def results(work: Path) -> dict[str, dict[str, int | None]]:
-    """``module -> {mutant name -> exit code}`` from mutmut's result files."""
-    out = {}
-    for meta in sorted((work / "mutants" / "lpv_model_server").glob("*.py.meta")):
-        out[meta.name.removesuffix(".py.meta")] = _read_meta(meta)
-    return out
+    """``module -> {mutant name -> exit code}`` from the result file of the module's staging ``work``."""
+    meta = work / "mutants" / "lpv_model_server" / f"{work.name}.py.meta"
+    return {work.name: _read_meta(meta)} if meta.is_file() else {}
 
 
 def _read_meta(path: Path) -> dict[str, int | None]:
@@ -102,12 +148,10 @@ def combined(base: Path, work: Path) -> dict[str, dict[str, int | None]]:
     return out
 
 
-def report(work: Path, modules: list[str], *, survivors: bool,
-           res: dict[str, dict[str, int | None]] | None = None) -> None:
+def report(label: str, res: dict[str, dict[str, int | None]], modules: list[str], *, survivors: bool) -> None:
     """Print the per-module scores (or the surviving mutants' names)."""
-    res = results(work) if res is None else res
     if not res:
-        print(f"no mutmut results in {work}/mutants yet", file=sys.stderr)
+        print(f"no mutmut results in {label} yet", file=sys.stderr)
         return
     if survivors:
         for module in modules:
@@ -115,8 +159,8 @@ def report(work: Path, modules: list[str], *, survivors: bool,
                 if survived(code):
                     print(name, "survived" if code == 0 else "no test reaches it")
         return
-    print(f"{work.name}: score = killed (timeouts included) / tested")
-    print(f"{'module':<10} {'mutants':>7} {'killed':>6} {'timeout':>7} {'survived':>8} {'no test':>7} "
+    print(f"{label}: score = killed (timeouts included) / tested")
+    print(f"{'module':<14} {'mutants':>7} {'killed':>6} {'timeout':>7} {'survived':>8} {'no test':>7} "
           f"{'untested':>8} {'score':>6}")
     for module in modules:
         if module not in res:
@@ -127,41 +171,41 @@ def report(work: Path, modules: list[str], *, survivors: bool,
               else "no test" if code in NO_TESTS else "untested" if code is None else "other"] += 1
         tested = n["killed"] + n["timeout"] + n["survived"] + n["no test"]
         score = f"{100.0 * (n['killed'] + n['timeout']) / tested:5.1f}%" if tested else "     -"
-        print(f"{module:<10} {len(res[module]):>7} {n['killed']:>6} {n['timeout']:>7} {n['survived']:>8} "
+        print(f"{module:<14} {len(res[module]):>7} {n['killed']:>6} {n['timeout']:>7} {n['survived']:>8} "
               f"{n['no test']:>7} {n['untested']:>8} {score:>6}")
 
 
-def run(work: Path, modules: list[str], *, jobs: int, retest: bool, only: Path | None) -> None:
-    """Run mutmut on the not yet tested mutants of ``modules`` (and, with ``retest``, their survivors);
-    with ``only``, on the survivors of that staging directory's run instead."""
-    res = results(work)
+def run(work: Path, *, jobs: int, retest: bool, only: Path | None) -> None:
+    """Run mutmut on the not yet tested mutants of the staging ``work``'s module (and, with ``retest``,
+    its survivors); with ``only``, on the survivors of that staging directory's run instead."""
+    module = work.name
+    res = results(work).get(module, {})
     if only is not None:
-        names = [name for module in modules for name, code in results(only).get(module, {}).items()
-                 if survived(code) and (retest or res.get(module, {}).get(name) is None)]
+        names = [name for name, code in results(only).get(module, {}).items()
+                 if survived(code) and (retest or res.get(name) is None)]
         if not names:
-            print("[mutation] no survivors of " + only.name + " left to test", file=sys.stderr)
+            print(f"[mutation] {module}: no survivors of {only.parent.name} left to test", file=sys.stderr)
             return
     elif res:
-        names = [name for module in modules for name, code in res.get(module, {}).items()
-                 if code is None or (retest and survived(code))]
+        names = [name for name, code in res.items() if code is None or (retest and survived(code))]
         if not names:
-            print("[mutation] nothing left to test in " + ", ".join(modules), file=sys.stderr)
+            print(f"[mutation] {module}: nothing left to test", file=sys.stderr)
             return
-    else:  # first run: mutmut generates the mutants; the patterns select the modules
-        names = [f"lpv_model_server.{module}.*" for module in modules]
+    else:  # first run: mutmut generates the mutants and tests them all
+        names = []
     env = dict(os.environ, LPV_MODEL_SERVER_JIT="0")
     start = time.monotonic()
     # nice: the cores are shared; each of mutmut's children runs the tests covering one mutant.
     code = subprocess.run(["nice", "-n", "10", str(ROOT / ".venv/bin/mutmut"), "run", "--max-children", str(jobs),
                            *names], cwd=work, env=env).returncode
-    print(f"[mutation] mutmut exit code {code}, {len(names)} names, wall time {time.monotonic() - start:.0f} s",
-          file=sys.stderr)
+    print(f"[mutation] {module}: mutmut exit code {code}, {len(names) or 'all'} mutants, "
+          f"wall time {time.monotonic() - start:.0f} s", file=sys.stderr)
 
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("modules", nargs="*", choices=[[], *MODULES], metavar="MODULE",
-                    help=f"core modules to test (default: all of {', '.join(MODULES)})")
+                    help=f"core modules to test, one after the other (default: all of {', '.join(MODULES)})")
     ap.add_argument("--base", metavar="REV", help="use the tests of this git revision instead of the working tree's")
     ap.add_argument("--jobs", type=int, default=2, help="mutmut's parallel children (default 2)")
     ap.add_argument("--retest-survivors", action="store_true", help="test the surviving mutants again")
@@ -171,16 +215,25 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--survivors", action="store_true", help="with --report: list the surviving mutants")
     args = ap.parse_args(argv)
     modules = list(args.modules) or list(MODULES)
-    work = staging(args.base)
-    only = staging(args.survivors_of) if args.survivors_of else None
-    if not args.report:
-        run(work, modules, jobs=args.jobs, retest=args.retest_survivors, only=only)
-    if only is None:
-        report(work, modules, survivors=args.survivors)
+    res: dict[str, dict[str, int | None]] = {}
+    before: dict[str, dict[str, int | None]] = {}
+    for module in modules:
+        work = staging(args.base, module)
+        only = staging(args.survivors_of, module) if args.survivors_of else None
+        if not args.report:
+            run(work, jobs=args.jobs, retest=args.retest_survivors, only=only)
+        if only is None:
+            res.update(results(work))
+        else:
+            before.update(results(only))
+            res.update(combined(only, work))
+    label = ".mutation" if args.base is None else f".mutation-{args.base}"
+    if args.survivors_of is None:
+        report(label, res, modules, survivors=args.survivors)
         return 0
-    report(only, modules, survivors=False)
+    report(f"the suite of {args.survivors_of}", before, modules, survivors=False)
     print("\nwith the working tree's tests (the survivors above retested):")
-    report(work, modules, survivors=args.survivors, res=combined(only, work))
+    report(label, res, modules, survivors=args.survivors)
     return 0
 
 

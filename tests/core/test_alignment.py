@@ -167,3 +167,30 @@ def test_vectorised_block_vectors_equal_block_to_complex(smooth_set) -> None:
         beta, gamma = block_to_complex(bw[s], mm.model.c[:, s])
         np.testing.assert_array_equal(betas[j], beta)
         np.testing.assert_array_equal(gammas[j], gamma)
+
+
+def test_aligned_models_and_their_shift(smooth_set) -> None:
+    from lpv_model_server.alignment import aligned_models
+
+    ms, _ = smooth_set(p=4, m=3, seed=2, unstable_mode=True)
+    modal = modal_form_set(ms)
+    res = align_modes(modal)
+    assert res.sigma > 0
+    # an alignment brings its own shift, unless one is given
+    assert aligned_models(res, None) == (res.models, res.sigma)
+    assert aligned_models(res, 3) == (res.models, 3.0)
+    # bare modal models: no shift (the plain norms) unless one is given
+    models, sigma = aligned_models(list(modal), None)
+    assert models == modal and sigma == 0.0 and isinstance(sigma, float)
+    models, sigma = aligned_models(list(modal), 2)
+    assert models == modal and sigma == 2.0 and isinstance(sigma, float)
+
+
+def test_auto_sigma_without_aeroelastic_modes_is_zero() -> None:
+    from lpv_model_server import StateSpaceModel, auto_sigma, modal_form
+
+    # A rigid-body-only model (one integrator, its state declared rigid) has no modes to shift.
+    rigid = modal_form(StateSpaceModel([[0.0]], [[1.0]], [[1.0]]), rigid_states=[0])
+    assert rigid.n_modes == 0
+    assert auto_sigma([rigid, rigid]) == 0.0
+    assert auto_sigma([]) == 0.0

@@ -99,3 +99,60 @@ def test_precomputed_distances_give_the_same_alignment() -> None:
     np.testing.assert_array_equal(again.permutations, al.permutations)
     with pytest.raises(ValueError, match="distances have shape"):
         align_modes(modal, grid=ms.grid, sigma=al.sigma, distances=dist[:-1])
+
+
+def _tree_edges(parents: np.ndarray) -> set[tuple[int, int]]:
+    """The spanning tree's edges ``(lo, hi)`` from the parent of every point."""
+    return {(min(int(u), v), max(int(u), v)) for v, u in enumerate(parents) if u >= 0}
+
+
+def _identity_distances(margins: np.ndarray) -> np.ndarray:
+    """Per edge, a distance matrix whose one-to-one matching is the identity (distance 1) with every rival at
+    ``margin`` times that: the edge's certainty (second-best over best) is exactly ``margin``."""
+    d = np.repeat(np.asarray(margins, dtype=float)[:, None, None], N_MODES, axis=1).repeat(N_MODES, axis=2)
+    d[:, np.arange(N_MODES), np.arange(N_MODES)] = 1.0
+    return d
+
+
+def test_spanning_tree_leaves_out_the_least_certain_edge() -> None:
+    # Every edge of a grid lies on a face (a cycle), so the maximum spanning tree by certainty never uses the
+    # unique least certain edge; a minimum tree always would.
+    axes = {"mach": [0.5, 0.7, 0.9], "altitude": [0.0, 9000.0]}
+    al = align_modes(modal_set(axes))
+    g = al.grid
+    edges = g.edges()
+    margins = np.full(len(edges), 10.0)
+    weakest = 3
+    margins[weakest] = 1.2
+    res = align_modes(list(al.models), grid=g, sigma=al.sigma, distances=_identity_distances(margins))
+    tree = _tree_edges(res.parents)
+    assert len(tree) == g.size - 1
+    assert (int(edges[weakest, 0]), int(edges[weakest, 1])) not in tree
+    # the identity matchings compose to the identity round every face
+    assert res.inconsistent_faces == ()
+    np.testing.assert_array_equal(res.permutations, np.tile(np.arange(N_MODES), (g.size, 1)))
+    np.testing.assert_allclose(res.margins[1:], 10.0)
+
+
+def test_spanning_tree_breaks_ties_by_edge_order() -> None:
+    # Kruskal over the edges sorted by decreasing certainty, equal certainties in grid.edges() order (the
+    # documented tie rule, which makes the tree independent of the sort algorithm): an independent
+    # union-find over Python's stable sort gives the expected tree.
+    axes = {"mach": [0.5, 0.6, 0.7, 0.8], "altitude": [0.0, 4500.0, 9000.0]}
+    al = align_modes(modal_set(axes))
+    g = al.grid
+    edges = g.edges()
+    margins = np.random.default_rng(3).choice([2.0, 3.0, 5.0], size=len(edges))
+    res = align_modes(list(al.models), grid=g, sigma=al.sigma, distances=_identity_distances(margins))
+    root = list(range(g.size))
+
+    def find(i: int) -> int:
+        return i if root[i] == i else find(root[i])
+
+    expected = set()
+    for e in sorted(range(len(edges)), key=lambda k: -margins[k]):
+        a, b = find(int(edges[e, 0])), find(int(edges[e, 1]))
+        if a != b:
+            root[b] = a
+            expected.add((int(edges[e, 0]), int(edges[e, 1])))
+    assert _tree_edges(res.parents) == expected
