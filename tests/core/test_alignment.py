@@ -194,3 +194,76 @@ def test_auto_sigma_without_aeroelastic_modes_is_zero() -> None:
     assert rigid.n_modes == 0
     assert auto_sigma([rigid, rigid]) == 0.0
     assert auto_sigma([]) == 0.0
+
+
+def _block_cost(out, ref, j: int, rot: np.ndarray) -> float:
+    """``||R [B E]_j - [B E]_j,ref||_F^2 + ||C_j R^T - C_j,ref||_F^2`` for a state change ``R`` of block ``j``."""
+    s, sr = out.block(j), ref.block(j)
+    bw = np.hstack([out.model.b, out.model.e])[s]
+    bw_ref = np.hstack([ref.model.b, ref.model.e])[sr]
+    return float(np.sum((rot @ bw - bw_ref) ** 2) + np.sum((out.model.c[:, s] @ rot.T - ref.model.c[:, sr]) ** 2))
+
+
+def _scaled_alignment(smooth_set, scale: float):
+    """A set with real modes, its B, E and C scaled (``scale`` 0.01 makes ``|z| < 1`` in the basis matching's
+    closed form), the scaled physical models and their alignment."""
+    from lpv_model_server import ModelSet, StateSpaceModel
+
+    ms, _ = smooth_set(p=6, m=4, real_modes=2, seed=5)
+    scaled = tuple(StateSpaceModel(m.a, scale * m.b, scale * m.c, None, scale * m.e) for m in ms.models)
+    return scaled, align_modes(ModelSet(ms.parameter, scaled, ms.rigid_states))
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.01])
+def test_aligned_models_keep_the_physical_transfer_function_at_any_scale(smooth_set, scale: float) -> None:
+    # The basis matching is a unit rotation of each block: the aligned model is a similarity of the physical one.
+    physical, res = _scaled_alignment(smooth_set, scale)
+    for src, out in zip(physical, res.models, strict=True):
+        for w in (0.0, 9.0, 30.0):
+            ref = _freq_response(src, w)
+            np.testing.assert_allclose(_freq_response(out.model, w), ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+
+
+@pytest.mark.xfail(strict=True, reason="alignment._matched_vectors multiplies beta by z/|z|; the least-squares "
+                   "rotation of its own docstring is conj(z)/|z| (with z = 4 beta_ref^H beta + conj(gamma_ref^H gamma),"
+                   " the cost is minimal where Re(e^{j theta} z) is maximal).  Remove this mark with the fix.")
+@pytest.mark.parametrize("scale", [1.0, 0.01])
+def test_block_bases_are_the_least_squares_match_of_the_parents(smooth_set, scale: float) -> None:
+    # The basis freedom left by the modal form is a rotation of a complex pair's 2-D block (it commutes with the
+    # block [[s, w], [-w, s]]) and the sign of a real mode.  Brute force over that freedom, independent of the
+    # closed form: the aligned basis is the one nearest (Frobenius) to the parent's.
+    _physical, res = _scaled_alignment(smooth_set, scale)
+    thetas = np.linspace(0.0, 2.0 * np.pi, 3601)[:-1]
+    for i in range(1, len(res.models)):
+        out, ref = res.models[i], res.models[i - 1]
+        for j, size in enumerate(out.block_sizes):
+            if size == 2:
+                costs = [_block_cost(out, ref, j, np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]]))
+                         for t in thetas]
+                own = _block_cost(out, ref, j, np.eye(2))
+                assert own <= min(costs) * (1.0 + 1e-9), (i, j)
+            else:
+                assert _block_cost(out, ref, j, np.eye(1)) <= _block_cost(out, ref, j, -np.eye(1))
+
+
+def test_orthogonal_block_vectors_keep_their_basis() -> None:
+    # One complex mode driven by input 0 and seen at output 0 at the first point, by input 1 and at output 1
+    # at the second: every rotation is as near as any other (z = 0 in the closed form), and the aligned
+    # second model must be the input model itself in the same modal basis (the same transfer function).
+    from lpv_model_server import ModelSet, StateSpaceModel
+
+    def pair(lam: complex, k: int) -> StateSpaceModel:
+        a = [[lam.real, lam.imag], [-lam.imag, lam.real]]
+        b = np.zeros((2, 2))
+        b[0, k] = 1.0
+        c = np.zeros((2, 2))
+        c[k, 0] = 1.0
+        return StateSpaceModel(a, b, c)
+
+    ms = ModelSet([0.5, 0.6], (pair(-1.0 + 10.0j, 0), pair(-1.1 + 10.5j, 1)))
+    modal = modal_form_set(ms)
+    res = align_modes(ms)
+    for w in (0.0, 10.0, 40.0):
+        np.testing.assert_allclose(_freq_response(res.models[1].model, w), _freq_response(modal[1].model, w),
+                                   rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(res.models[1].model.b, modal[1].model.b, rtol=1e-12, atol=1e-14)
