@@ -267,3 +267,45 @@ def test_orthogonal_block_vectors_keep_their_basis() -> None:
         np.testing.assert_allclose(_freq_response(res.models[1].model, w), _freq_response(modal[1].model, w),
                                    rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(res.models[1].model.b, modal[1].model.b, rtol=1e-12, atol=1e-14)
+
+
+def test_a_set_without_aeroelastic_modes_aligns_to_empty_arrays() -> None:
+    # Rigid-body-only points (one integrator each, declared rigid): nothing to match, but the walk still
+    # visits every point and the result has m = 0 columns.
+    from lpv_model_server import ModelSet, StateSpaceModel
+
+    ms = ModelSet([0.5, 0.6, 0.7], tuple(StateSpaceModel([[0.0]], [[1.0]], [[1.0]]) for _ in range(3)), (0,))
+    res = align_modes(ms)
+    assert res.n_modes == 0 and res.sigma == 0.0 and res.sigma_auto
+    for arr in (res.permutations, res.costs, res.margins, res.ambiguous, res.eigenvalues):
+        assert arr.shape == (3, 0)
+    np.testing.assert_array_equal(res.parents, [-1, 0, 1])
+    assert len(res.models) == 3 and all(mm.n_rigid == 1 for mm in res.models)
+
+
+def test_aligned_models_keep_feedthrough_and_signal_names(smooth_set) -> None:
+    # A feedthrough D and named signals pass through modal form, permutation and alignment unchanged; the
+    # state names follow the aligned blocks (rigid names first, then mode<k>_re/_im or mode<k>), also where a
+    # real mode and a complex pair change places (the names change) and where they do not.
+    from lpv_model_server import ModelSet, StateSpaceModel
+
+    ms, _ = smooth_set(p=5, m=3, real_modes=2, crossing=True, seed=6)
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=(5, 2))
+    names = {"state_names": [f"s{k}" for k in range(ms.models[0].n_states)], "input_names": ["elevator", "aileron"],
+             "disturbance_names": ["gust"], "output_names": [f"acc{k}" for k in range(5)]}
+    named = tuple(StateSpaceModel(m.a, m.b, m.c, d, m.e, **names) for m in ms.models)
+    modal = modal_form_set(ModelSet(ms.parameter, named, ms.rigid_states))
+    orders = [list(range(modal[0].n_modes)), list(range(modal[0].n_modes))[::-1]]
+    scrambled = [permute_modes(mm, orders[i % 2]) for i, mm in enumerate(modal)]
+    res = align_modes(scrambled)
+    for out in [*scrambled, *res.models]:
+        np.testing.assert_array_equal(out.model.d, d)
+        assert out.model.input_names == ("elevator", "aileron") and out.model.disturbance_names == ("gust",)
+        assert out.model.output_names == tuple(names["output_names"])
+        expected = ["s0", "s1"]
+        for k, size in enumerate(out.block_sizes):
+            expected += [f"mode{k}_re", f"mode{k}_im"] if size == 2 else [f"mode{k}"]
+        assert out.model.state_names == tuple(expected)
+    # the reversal really moved the real modes among the complex pairs
+    assert scrambled[1].block_sizes != modal[1].block_sizes
