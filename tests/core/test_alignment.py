@@ -309,3 +309,41 @@ def test_aligned_models_keep_feedthrough_and_signal_names(smooth_set) -> None:
         assert out.model.state_names == tuple(expected)
     # the reversal really moved the real modes among the complex pairs
     assert scrambled[1].block_sizes != modal[1].block_sizes
+
+
+def _two_mode_pair(smooth_set):
+    ms, _ = smooth_set(p=2, m=2, crossing=False, rigid=False, seed=7)
+    return modal_form_set(ms)
+
+
+def test_greedy_takes_each_mode_once_and_differs_from_the_assignment(smooth_set) -> None:
+    # Given distances (closed form of both strategies): mode 0 of the first point is nearest to mode 1 of the
+    # second (1 < 2), and so is mode 1 (1 < 3).  Greedy gives mode 0 its nearest (mode 1) and mode 1 what is
+    # left (mode 0): total 1 + 3 = 4.  The assignment minimises the total: 2 + 1 = 3 with the identity.
+    modal = _two_mode_pair(smooth_set)
+    dist = [[[2.0, 1.0], [3.0, 1.0]]]
+    greedy = align_modes(modal, sigma=0.0, strategy="greedy", distances=dist)
+    np.testing.assert_array_equal(greedy.permutations, [[0, 1], [1, 0]])
+    np.testing.assert_array_equal(greedy.costs[1], [1.0, 3.0])
+    best = align_modes(modal, sigma=0.0, strategy="assignment", distances=dist)
+    np.testing.assert_array_equal(best.permutations, [[0, 1], [0, 1]])
+    np.testing.assert_array_equal(best.costs[1], [2.0, 1.0])
+
+
+@pytest.mark.parametrize("strategy", ["assignment", "greedy"])
+def test_a_mode_without_any_finite_distance_is_named(smooth_set, strategy: str) -> None:
+    # Distances computed elsewhere may hold inf (no comparable mode): the error names the point and the mode.
+    modal = _two_mode_pair(smooth_set)
+    with pytest.raises(AlignmentError, match=r"^grid point 1 \(point 1\): aligned mode 1 has no mode of the same "
+                       r"kind \(complex pair / real\) to match: a mode changes between oscillatory and real"):
+        align_modes(modal, sigma=0.0, strategy=strategy, distances=[[[1.0, 2.0], [np.inf, np.inf]]])
+
+
+def test_a_single_point_is_aligned_to_itself(smooth_set) -> None:
+    ms, _ = smooth_set(p=1, m=3, seed=8)
+    modal = modal_form_set(ms)
+    res = align_modes(ms)
+    np.testing.assert_array_equal(res.permutations, [[0, 1, 2]])
+    np.testing.assert_array_equal(res.parents, [-1])
+    assert res.inconsistent_faces == () and np.all(np.isinf(res.margins)) and not np.any(res.costs)
+    np.testing.assert_array_equal(res.models[0].model.a, modal[0].model.a)
