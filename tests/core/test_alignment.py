@@ -224,14 +224,43 @@ def test_aligned_models_keep_the_physical_transfer_function_at_any_scale(smooth_
             np.testing.assert_allclose(_freq_response(out.model, w), ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
 
 
+@pytest.mark.parametrize("scale", [1.0, 0.01])
+def test_real_mode_signs_are_the_least_squares_match_of_the_parents(smooth_set, scale: float) -> None:
+    # A real mode's basis freedom is its sign: the aligned one is the nearer (Frobenius) of the two to the
+    # parent's, and the set needs flips (the modal form's own signs are not the parent's).  The small scale
+    # makes the closed form's inner products smaller than 1.
+    from lpv_model_server import StateSpaceModel
+
+    ms, _ = smooth_set(p=6, m=3, real_modes=3, seed=5)
+    modal = modal_form_set(ms)
+    rng = np.random.default_rng(5)
+    flipped = []
+    for mm in modal:  # random signs of the real modes' bases (a valid modal form too)
+        t = np.ones(mm.model.n_states)
+        for j, size in enumerate(mm.block_sizes):
+            if size == 1:
+                t[mm.block(j)] = scale * rng.choice([-1.0, 1.0])
+        m = mm.model
+        flipped.append(mm.with_model(StateSpaceModel(m.a, t[:, None] * m.b, m.c * t, m.d, t[:, None] * m.e,
+                                                     state_names=m.state_names)))
+    res = align_modes(flipped)
+    gaps = []
+    for i in range(1, len(res.models)):
+        out, ref = res.models[i], res.models[i - 1]
+        for j, size in enumerate(out.block_sizes):
+            if size == 1:
+                gaps.append(_block_cost(out, ref, j, -np.eye(1)) - _block_cost(out, ref, j, np.eye(1)))
+    assert len(gaps) == 15 and min(gaps) > 0
+
+
 @pytest.mark.xfail(strict=True, reason="alignment._matched_vectors multiplies beta by z/|z|; the least-squares "
                    "rotation of its own docstring is conj(z)/|z| (with z = 4 beta_ref^H beta + conj(gamma_ref^H gamma),"
                    " the cost is minimal where Re(e^{j theta} z) is maximal).  Remove this mark with the fix.")
 @pytest.mark.parametrize("scale", [1.0, 0.01])
 def test_block_bases_are_the_least_squares_match_of_the_parents(smooth_set, scale: float) -> None:
     # The basis freedom left by the modal form is a rotation of a complex pair's 2-D block (it commutes with the
-    # block [[s, w], [-w, s]]) and the sign of a real mode.  Brute force over that freedom, independent of the
-    # closed form: the aligned basis is the one nearest (Frobenius) to the parent's.
+    # block [[s, w], [-w, s]]).  Brute force over that freedom, independent of the closed form: the aligned
+    # basis is the one nearest (Frobenius) to the parent's.
     _physical, res = _scaled_alignment(smooth_set, scale)
     thetas = np.linspace(0.0, 2.0 * np.pi, 3601)[:-1]
     for i in range(1, len(res.models)):
@@ -242,8 +271,6 @@ def test_block_bases_are_the_least_squares_match_of_the_parents(smooth_set, scal
                          for t in thetas]
                 own = _block_cost(out, ref, j, np.eye(2))
                 assert own <= min(costs) * (1.0 + 1e-9), (i, j)
-            else:
-                assert _block_cost(out, ref, j, np.eye(1)) <= _block_cost(out, ref, j, -np.eye(1))
 
 
 def test_orthogonal_block_vectors_keep_their_basis() -> None:
@@ -347,3 +374,42 @@ def test_a_single_point_is_aligned_to_itself(smooth_set) -> None:
     np.testing.assert_array_equal(res.parents, [-1])
     assert res.inconsistent_faces == () and np.all(np.isinf(res.margins)) and not np.any(res.costs)
     np.testing.assert_array_equal(res.models[0].model.a, modal[0].model.a)
+
+
+def test_margins_are_second_best_over_best_in_row_and_column(smooth_set) -> None:
+    # Closed form of the margins with given distances (3 modes; identity matching): for aligned mode j, the
+    # rivals are the other entries of its row (other modes of the second point) and of its column (other
+    # modes of the first point that could have taken its match).
+    ms, _ = smooth_set(p=2, m=3, crossing=False, rigid=False, seed=9)
+    modal = modal_form_set(ms)
+    dist = np.array([[2.0, 9.0, 7.0],
+                     [8.0, 4.0, 5.0],
+                     [3.0, 9.0, 6.0]])
+    res = align_modes(modal, sigma=0.0, distances=[dist], ambiguity_ratio=1.4)
+    np.testing.assert_array_equal(res.permutations[1], [0, 1, 2])
+    np.testing.assert_array_equal(res.costs[1], [2.0, 4.0, 6.0])
+    # row 0: min(9, 7) = 7, column 0: min(8, 3) = 3 -> 3 / 2; row 1: 5, column 1: 9 -> 5 / 4;
+    # row 2: 3, column 2: 5 -> 3 / 6
+    np.testing.assert_allclose(res.margins[1], [1.5, 1.25, 0.5], rtol=0, atol=0)
+    np.testing.assert_array_equal(res.ambiguous[1], [False, True, True])
+    assert np.all(np.isinf(res.margins[0])) and not np.any(res.ambiguous[0])
+
+
+def test_margins_of_exactly_equal_modes(smooth_set) -> None:
+    # A best distance of exactly 0 (the same mode twice): the margin is inf, with or without a rival at 0
+    # too (no division warning, no NaN).
+    ms, _ = smooth_set(p=2, m=2, crossing=False, rigid=False, seed=9)
+    modal = modal_form_set(ms)
+    res = align_modes(modal, sigma=0.0, distances=[[[0.0, 0.0], [3.0, 1.0]]])
+    np.testing.assert_array_equal(res.permutations[1], [0, 1])
+    np.testing.assert_array_equal(res.margins[1], [np.inf, 0.0])
+    res = align_modes(modal, sigma=0.0, distances=[[[0.0, 5.0], [5.0, 1.0]]])
+    np.testing.assert_array_equal(res.margins[1], [np.inf, 5.0])
+
+
+def test_one_mode_has_no_rival(smooth_set) -> None:
+    ms, _ = smooth_set(p=3, m=1, crossing=False, rigid=False, seed=9)
+    res = align_modes(ms)
+    assert res.n_modes == 1
+    np.testing.assert_array_equal(res.permutations, [[0], [0], [0]])
+    assert np.all(np.isinf(res.margins)) and not np.any(res.ambiguous) and np.all(res.costs[1:] > 0)

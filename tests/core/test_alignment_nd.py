@@ -156,3 +156,21 @@ def test_spanning_tree_breaks_ties_by_edge_order() -> None:
             root[b] = a
             expected.add((int(edges[e, 0]), int(edges[e, 1])))
     assert _tree_edges(res.parents) == expected
+
+
+def test_an_inconsistent_face_is_described_exactly() -> None:
+    # 3 x 2 grid; the boundary edge 2-4 (mach index 1 -> 2 at altitude index 0) prefers a swap of modes 0 and 1
+    # by the thinnest margin of the grid, so the tree leaves it out and its only face, the cell at (1, 0),
+    # reports exactly those modes, its corners in cycle order (i00, i10, i11, i01).
+    axes = {"mach": [0.5, 0.7, 0.9], "altitude": [0.0, 9000.0]}
+    al = align_modes(modal_set(axes))
+    g = al.grid
+    edges = g.edges()
+    dist = _identity_distances(np.full(len(edges), 10.0))
+    target = next(e for e, (i, j, _a) in enumerate(edges) if (i, j) == (2, 4))
+    dist[target, 0, 0] = dist[target, 1, 1] = 1.01
+    dist[target, 0, 1] = dist[target, 1, 0] = 1.0
+    res = align_modes(list(al.models), grid=g, sigma=al.sigma, distances=dist)
+    assert (2, 4) not in _tree_edges(res.parents)
+    assert res.inconsistent_faces == ({"axes": ["mach", "altitude"], "cell": [1, 0], "points": [2, 4, 5, 3],
+                                       "modes": [0, 1]},)
