@@ -187,7 +187,7 @@ class ParameterGrid:
             lo = np.take(idx, np.arange(self.shape[a] - 1), axis=a).reshape(-1)
             hi = lo + self._strides[a]
             rows.append(np.stack([np.sort(lo), np.sort(hi), np.full(lo.size, a, dtype=np.intp)], axis=1))
-        return np.concatenate(rows).astype(np.intp) if rows else np.zeros((0, 3), dtype=np.intp)
+        return np.concatenate(rows).astype(np.intp)  # a grid has at least one axis
 
     def faces(self) -> Iterator[tuple[tuple[int, int], tuple[int, int, int, int]]]:
         """Every elementary face: ``((axis_r, axis_s), (i00, i10, i11, i01))``.

@@ -171,3 +171,85 @@ def test_single_value_axis_has_zero_slope() -> None:
     s = grid.evaluate((0.6, 3000.0))
     np.testing.assert_array_equal(s.partials["altitude"]["a"], np.zeros((4, 4)))
     np.testing.assert_allclose(s.model.a, 0.5 * (arr["a"][0, 0] + arr["a"][1, 0]), rtol=0, atol=1e-15)
+
+
+def test_equality_hash_repr_and_plain_forms() -> None:
+    g = ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 9000.0]})
+    same = ParameterGrid({"mach": np.array([0.5, 0.7]), "altitude": [0.0, 9000.0]})
+    assert g == same and hash(g) == hash(same) and {g: 1}[same] == 1
+    # any of names, shape or values differing makes another grid
+    assert g != ParameterGrid({"mach": [0.5, 0.8], "altitude": [0.0, 9000.0]})              # values
+    assert g != ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 4500.0, 9000.0]})      # shape
+    assert g != ParameterGrid({"mach": [0.5, 0.7], "height": [0.0, 9000.0]})                # names
+    assert g != ParameterGrid({"altitude": [0.5, 0.7], "mach": [0.0, 9000.0]})              # order of names
+    assert g.__eq__("grid") is NotImplemented
+    assert repr(g) == "ParameterGrid(mach: 2 from 0.5 to 0.7, altitude: 2 from 0 to 9000)"
+    assert repr(ParameterGrid({"mach": [0.5, 0.6, 0.8]})) == "ParameterGrid(mach: 3 from 0.5 to 0.8)"
+    assert g.as_dict() == {"mach": [0.5, 0.7], "altitude": [0.0, 9000.0]}
+    assert all(type(x) is float for v in g.as_dict().values() for x in v)
+    assert g.describe(3) == "grid point 3 (mach 0.7, altitude 9000)"
+    assert g.axis("mach") == 0 and g.axis("altitude") == 1
+    with pytest.raises(InvalidValueError, match=r"^no axis 'mass': the grid's axes are \['mach', 'altitude'\]$"):
+        g.axis("mass")
+
+
+def test_indices_outside_the_grid_are_named() -> None:
+    g = ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 4500.0, 9000.0]})
+    assert g.flat_index((1, 2)) == 5 and g.multi_index(5) == (1, 2)
+    with pytest.raises(InvalidValueError, match=r"^index 2 on axis 'mach' is outside 0\.\.1$"):
+        g.flat_index((2, 0))
+    with pytest.raises(InvalidValueError, match=r"^index 3 on axis 'altitude' is outside 0\.\.2$"):
+        g.flat_index((0, 3))
+    with pytest.raises(InvalidValueError, match=r"^index -1 on axis 'mach' is outside 0\.\.1$"):
+        g.flat_index((-1, 0))
+    with pytest.raises(DimensionError, match=r"^multi-index \(1,\) has 1 entries but the grid has 2 axes$"):
+        g.flat_index((1,))
+    with pytest.raises(InvalidValueError, match=r"^point 6 is outside 0\.\.5$"):
+        g.multi_index(6)
+    with pytest.raises(InvalidValueError, match=r"^point -1 is outside 0\.\.5$"):
+        g.point(-1)
+
+
+def test_point_coercion_forms_and_messages() -> None:
+    g = ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 9000.0]})
+    assert g.coerce(np.array([0.6, 3000.0])) == (0.6, 3000.0)
+    assert g.coerce([0.6, 3000]) == (0.6, 3000.0) and g.coerce({"altitude": 1.0, "mach": 0.6}) == (0.6, 1.0)
+    with pytest.raises(InvalidValueError, match=r"^a single number 0\.7 was given but the grid has 2 axes"):
+        g.coerce(0.7)
+    with pytest.raises(InvalidValueError, match=r"^point \{'mach': 0\.6\} should give exactly the axes "
+                       r"\['mach', 'altitude'\]; missing \['altitude'\]$"):
+        g.coerce({"mach": 0.6})
+    with pytest.raises(InvalidValueError, match=r"^point \{'mach': 0\.6, 'altitude': 1\.0, 'fuel': 2\.0\} should give "
+                       r"exactly the axes \['mach', 'altitude'\]; unknown \['fuel'\]$"):
+        g.coerce({"mach": 0.6, "altitude": 1.0, "fuel": 2.0})
+    with pytest.raises(InvalidValueError, match=r"^parameter 'fast' is not a number$"):
+        g.coerce("fast")
+    with pytest.raises(InvalidValueError, match=r"^parameter 'x' is not a number \(axis 'altitude'\)$"):
+        g.coerce([0.6, "x"])
+    one = ParameterGrid({"mach": [0.5, 0.7]})
+    assert one.coerce(0.6) == (0.6,) and one.coerce(np.float32(0.5)) == (0.5,) and one.coerce([0.6]) == (0.6,)
+    with pytest.raises(InvalidValueError, match=r"^parameter inf is not finite$"):
+        one.coerce(float("inf"))
+
+
+@pytest.mark.parametrize(("indices", "text"), [
+    ([[0, 1], []], r"indices \[\] on axis 'altitude'"),
+    ([[0, 0], [0]], r"indices \[0, 0\] on axis 'mach'"),        # repeated: not increasing
+    ([[1, 0], [0]], r"indices \[1, 0\] on axis 'mach'"),
+    ([[-1, 1], [0]], r"indices \[-1, 1\] on axis 'mach'"),
+    ([[0, 1], [0, 3]], r"indices \[0, 3\] on axis 'altitude'"),  # one past the end
+])
+def test_bad_subgrid_indices_are_named(indices: list[list[int]], text: str) -> None:
+    g = ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 4500.0, 9000.0]})
+    top = 1 if "mach" in text else 2
+    with pytest.raises(GridError, match=f"^{text} must be increasing, within 0\\.\\.{top}, and at least one$"):
+        g.subgrid(indices)
+
+
+def test_subgrid_numbers_are_integer_flat_numbers() -> None:
+    g = ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 4500.0, 9000.0]})
+    sub, flat = g.subgrid([[0, 1], [0, 2]])
+    assert sub == ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 9000.0]})
+    assert flat.dtype == np.intp and flat.tolist() == [0, 2, 3, 5]
+    with pytest.raises(DimensionError, match=r"^1 index lists for a grid of 2 axes$"):
+        g.subgrid([[0, 1]])
