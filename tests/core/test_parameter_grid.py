@@ -253,3 +253,45 @@ def test_subgrid_numbers_are_integer_flat_numbers() -> None:
     assert flat.dtype == np.intp and flat.tolist() == [0, 2, 3, 5]
     with pytest.raises(DimensionError, match=r"^1 index lists for a grid of 2 axes$"):
         g.subgrid([[0, 1]])
+
+
+def test_axis_values_are_read_only_float_vectors() -> None:
+    g = ParameterGrid({"mach": [1, 2], "mass": 5.0})  # integers become floats, a number is a one-value axis
+    assert g.shape == (2, 1) and all(v.dtype == np.float64 for v in g.values)
+    assert g.values[1].tolist() == [5.0]
+    with pytest.raises(ValueError, match="read-only"):
+        g.values[0][0] = 3.0
+
+
+_F = r"(np\.float64\()?"  # NumPy 2 prints a float64's repr so
+
+
+class _RepeatingAxes(dict):  # a mapping whose iteration yields one name twice
+    def items(self):  # type: ignore[override]
+        return [("mach", [0.5]), ("mach", [0.6])]
+
+
+@pytest.mark.parametrize(("axes", "exc", "text"), [
+    ({}, GridError, r"^a parameter grid needs at least one axis$"),
+    ([("mach", [0.5])], InvalidValueError, r"^axes should be a mapping of axis name to values, got list$"),
+    (_RepeatingAxes(x=1), InvalidValueError, r"^axis name 'mach' repeats$"),
+    ({"mach": ["fast"]}, InvalidValueError, r"^values of axis 'mach' are not numeric: "),
+    ({"mach": [0.5, 0.6, 0.9, 0.7]}, GridError,
+     rf"^axis 'mach' must be strictly increasing: index 3 \({_F}0\.7\)?\) does not exceed index 2 \({_F}0\.9\)?\)$"),
+    ({"mach": [0.5, 0.6, 0.6]}, GridError,
+     rf"^axis 'mach' must be strictly increasing: index 2 \({_F}0\.6\)?\) does not exceed index 1 \({_F}0\.6\)?\)$"),
+])
+def test_bad_axes_messages(axes: object, exc: type[Exception], text: str) -> None:
+    with pytest.raises(exc, match=text):
+        ParameterGrid(axes)  # type: ignore[arg-type]
+
+
+def test_points_outside_the_envelope_are_named() -> None:
+    one = ParameterGrid({"mach": [0.5, 0.7]})
+    with pytest.raises(EnvelopeError, match=r"^mach = 0\.9 lies outside the envelope \[0\.5, 0\.7\]$"):
+        one.cell((0.9,), clamp=False)
+    two = ParameterGrid({"mach": [0.5, 0.7], "altitude": [0.0, 9000.0]})
+    with pytest.raises(EnvelopeError, match=r"^axis 'altitude': altitude = -1\.0 lies outside the envelope "
+                       r"\[0\.0, 9000\.0\]$"):
+        two.cell((0.6, -1.0), clamp=False)
+    assert two.cell((0.6, -1.0), clamp=True)[:3] == ((0.6, 0.0), ("altitude",), ((0, 1), (0, 1)))
