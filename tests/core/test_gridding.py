@@ -191,3 +191,42 @@ def test_screened_h2_errors_within_their_rounding_bound(smooth_set: SetFactory) 
         exact = interp(np.full(js.size, i, dtype=np.intp), js, np.full(js.size, k, dtype=np.intp))
         assert np.all(np.abs(e2 - exact**2) <= slack)
         assert np.all(slack <= 1e-6 * exact**2)
+
+
+def test_interpolate_modal_is_the_elementwise_lerp_with_its_eigenvalues(smooth_set) -> None:
+    # Closed form: every matrix (D included) is (1 - t) X0 + t X1; the 2x2 blocks [[a, b], [-b, a]] stay
+    # blocks, so the eigenvalues of the result are the interpolated ones and its rigid eigenvalues those of
+    # its interpolated rigid partition; names and structure come from the first model.
+    from lpv_model_server import ModelSet, modal_form_set
+
+    ms, _ = smooth_set(p=3, m=3, real_modes=1, seed=3)
+    d = np.arange(10.0).reshape(5, 2)
+    named = tuple(StateSpaceModel(m.a, m.b, m.c, d + k, m.e, input_names=["u1", "u2"], disturbance_names=["gust"],
+                                  output_names=[f"y{j}" for j in range(5)]) for k, m in enumerate(ms.models))
+    res = align_modes(modal_form_set(ModelSet(ms.parameter, named, ms.rigid_states)))
+    a, b = res.models[0], res.models[2]
+    t = 0.3
+    out = interpolate_modal(a, b, t, parameter=0.61)
+    for name in "abcde":
+        x0, x1 = getattr(a.model, name), getattr(b.model, name)
+        np.testing.assert_allclose(getattr(out.model, name), 0.7 * x0 + 0.3 * x1, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(out.model.d, d + 0.6, rtol=1e-15)
+    assert (out.model.state_names, out.model.input_names, out.model.disturbance_names, out.model.output_names) == (
+        a.model.state_names, ("u1", "u2"), ("gust",), tuple(f"y{j}" for j in range(5)))
+    assert out.n_rigid == 2 and out.block_sizes == a.block_sizes and out.parameter == 0.61
+    np.testing.assert_allclose(out.eigenvalues, 0.7 * a.eigenvalues + 0.3 * b.eigenvalues, rtol=1e-14)
+    aero = np.linalg.eigvals(out.model.a[2:, 2:])
+    np.testing.assert_allclose(np.sort_complex(aero[aero.imag >= 0]), np.sort_complex(out.eigenvalues), rtol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(out.rigid_eigenvalues),
+                               np.sort_complex(np.linalg.eigvals(out.model.a[:2, :2])), rtol=1e-12)
+    # without rigid states the (empty) rigid eigenvalues are the first model's
+    bare, _ = smooth_set(p=2, m=2, rigid=False, seed=3)
+    al = align_modes(bare)
+    mid = interpolate_modal(al.models[0], al.models[1], 0.5)
+    assert mid.n_rigid == 0 and mid.rigid_eigenvalues.shape == (0,)
+    # different structures (rigid partition or blocks) are refused
+    with pytest.raises(InvalidValueError, match=r"^models to interpolate have different block structures \(not "
+                       r"aligned\)$"):
+        interpolate_modal(a, al.models[0], t)
+    with pytest.raises(InvalidValueError, match="different block structures"):
+        interpolate_modal(a, a.with_model(a.model, block_sizes=tuple(reversed(a.block_sizes))), t)
