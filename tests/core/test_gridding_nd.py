@@ -154,3 +154,52 @@ def test_cmca_sums_eq21_over_every_point_of_the_grid(aligned: AlignmentResult) -
     sub = aligned.grid.subgrid(red.retained_axes)[0]
     grid = res.grid(red.retained, axes=sub)
     assert grid.grid == sub and grid.models[0].n_states == 2 * len(res.retained)
+
+
+@pytest.mark.parametrize(("shape", "delta"), [((5, 4), 0.02), ((7, 5), 0.01), ((7, 5), 0.02)])
+def test_interpolation_refines_at_the_worst_point_on_its_widest_cell_axis(shape: tuple[int, int],
+                                                                          delta: float) -> None:
+    # The documented refinement, replayed with the independent errors: from the per-axis selection, add the
+    # index of the worst dropped point (ties: the lower point) on the axis, among those where it is dropped,
+    # whose retained cell around it spans the most grid values (ties: the first axis), until every dropped
+    # point is within delta.  (These bounds need refining: the per-axis selection alone exceeds them.)
+    from lpv_model_server.gridding import _axis_criterion, _Interpolant, _lines
+
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, shape[0]), "altitude": np.linspace(0.0, 9000.0,
+                                                                                                  shape[1])}))
+    g = al.grid
+    interp = _Interpolant(al.models, metric="h2", sigma=al.sigma, tol=1e-8, par=np.zeros(g.size))
+    kept = [_axis_criterion(_lines(interp, g, a), n, delta, "interpolation") for a, n in enumerate(g.shape)]
+    errs = _reference_errors(al, kept)
+    assert max(errs.values()) > delta
+    while errs and max(errs.values()) > delta:
+        j = min(errs, key=lambda q: (-errs[q], q))
+        multi = g.multi_index(j)
+        best, width = -1, -1
+        for a, r in enumerate(kept):
+            if multi[a] not in r:
+                pos = int(np.searchsorted(r, multi[a]))
+                if r[pos] - r[pos - 1] > width:
+                    best, width = a, r[pos] - r[pos - 1]
+        kept[best] = sorted([*kept[best], multi[best]])
+        errs = _reference_errors(al, kept)
+    red = agssd(al, delta=delta, criterion="interpolation")
+    assert [list(r) for r in red.retained_axes] == kept
+
+
+@pytest.mark.parametrize("criterion", ["interpolation", "optimal"])
+def test_an_error_equal_to_delta_is_within_the_bound(criterion: str) -> None:
+    # The bound is inclusive (<=): with delta equal to the largest remaining error of its own reduction (the
+    # very float the code computed; found by iterating delta <- max error to a fixed point), the reduction is
+    # the same as with delta one ulp above it.
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, 7), "altitude": np.linspace(0.0, 9000.0, 5)}))
+    for d in (0.01, 0.02):
+        e = d
+        for _ in range(10):
+            red = agssd(al, delta=e, criterion=criterion)
+            if red.max_error == e:
+                break
+            e = red.max_error
+        assert red.max_error == e
+        above = agssd(al, delta=float(np.nextafter(e, np.inf)), criterion=criterion)
+        assert red.retained_axes == above.retained_axes
