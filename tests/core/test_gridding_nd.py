@@ -203,3 +203,43 @@ def test_an_error_equal_to_delta_is_within_the_bound(criterion: str) -> None:
         assert red.max_error == e
         above = agssd(al, delta=float(np.nextafter(e, np.inf)), criterion=criterion)
         assert red.retained_axes == above.retained_axes
+
+
+def test_agssd_hinf_holds_eq15_on_every_line_by_slicot(aligned: AlignmentResult) -> None:
+    # Eq. (14) with the sigma-Hinf distance of eq. (15) on a 2-D grid: for every dropped run of every axis, the
+    # first retained and the last dropped point are within delta on every line, by SLICOT AB13DD (slycot) on the
+    # shifted difference system; and some run was dropped.
+    from independent import aero_system, difference, hinf_shifted
+
+    delta = 10.0  # the Hinf distances of this set are larger than its H2 ones
+    red = agssd(aligned, delta=delta, criterion="agssd", metric="hinf", tol=1e-10)
+    g = aligned.grid
+    idx = np.arange(g.size).reshape(g.shape)
+    runs = 0
+    for a, kept in enumerate(red.retained_axes):
+        lines = np.moveaxis(idx, a, -1).reshape(-1, g.shape[a])
+        for i, k in itertools.pairwise(kept):
+            if k > i + 1:
+                runs += 1
+                worst = max(hinf_shifted(difference(aero_system(aligned.models[int(ln[i])]),
+                                                    aero_system(aligned.models[int(ln[k - 1])])), aligned.sigma)
+                            for ln in lines)
+                assert worst <= delta * (1 + 1e-8)
+    assert runs > 0 and red.metric == "hinf"
+
+
+def test_optimal_on_a_grid_whose_longer_axis_is_not_the_first() -> None:
+    # The exact N-D optimum enumerates the shorter axes and runs the dynamic programme along the longest one;
+    # here that is the second axis.  Brute force over every tensor sub-grid with the independent errors.
+    al = align_modes(modal_set({"mach": [0.5, 0.7, 0.9], "altitude": np.linspace(0.0, 9000.0, 6)}))
+    for delta in (0.02, 0.08):
+        best = None
+        for inner_m in ([], [1]):
+            for size in range(5):
+                for inner_h in itertools.combinations(range(1, 5), size):
+                    kept = [[0, *inner_m, 2], [0, *inner_h, 5]]
+                    if max(_reference_errors(al, kept).values(), default=0.0) <= delta:
+                        count = len(kept[0]) * len(kept[1])
+                        best = count if best is None else min(best, count)
+        red = agssd(al, delta=delta, criterion="optimal")
+        assert len(red.retained) == best and red.certified
