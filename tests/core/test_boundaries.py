@@ -188,3 +188,50 @@ def test_a_mode_on_the_imaginary_axis_counts_as_unstable() -> None:
     assert np.isnan(out.composite_stable[0]) and np.isfinite(out.composite_stable[1])
     with pytest.raises(InvalidValueError, match=r"^sigma = 0 does not exceed the largest modal real part 0$"):
         cmca(models, n_modes=1, sigma=0.0)
+
+
+def _bilinear_errors(gains: np.ndarray, kept: tuple[list[int], list[int]]) -> dict[tuple[int, int], float]:
+    """Closed-form errors sqrt 3 |g_interp - g| at the dropped points of a tensor sub-grid (equal steps)."""
+    out = {}
+    for i in range(gains.shape[0]):
+        for j in range(gains.shape[1]):
+            if i in kept[0] and j in kept[1]:
+                continue
+            ia = max(a for a in kept[0] if a <= i)
+            ib = min(b for b in kept[0] if b >= i)
+            ja = max(a for a in kept[1] if a <= j)
+            jb = min(b for b in kept[1] if b >= j)
+            u = 0.0 if ib == ia else (i - ia) / (ib - ia)
+            v = 0.0 if jb == ja else (j - ja) / (jb - ja)
+            g = ((1 - u) * (1 - v) * gains[ia, ja] + u * (1 - v) * gains[ib, ja] + (1 - u) * v * gains[ia, jb]
+                 + u * v * gains[ib, jb])
+            out[(i, j)] = h2_closed_form(g - gains[i, j])
+    return out
+
+
+@pytest.mark.parametrize("bumps", [[(2, 1)], [(0, 1)], [(4, 2)], [(1, 0)], [(0, 1), (0, 2)]])
+def test_optimal_tensor_meets_the_bound_with_the_fewest_points(bumps: list[tuple[int, int]]) -> None:
+    # Gains g = i + j on a 5 x 4 grid (bilinear: interpolated gains are exact up to rounding) plus a bump of 1 at
+    # a point, whose error when dropped is sqrt 3 > delta = 1.  Brute force over every tensor sub-grid with the
+    # closed-form errors: the optimum has the fewest points that meet the bound.  The bumps sit on the first or
+    # the last Mach slice (the dynamic programme checks those on their own) and inside; two bumps on the first
+    # slice need every altitude.
+    import itertools
+
+    from lpv_model_server.parameter_grid import ParameterGrid
+
+    grid = ParameterGrid({"mach": [0.5, 0.6, 0.7, 0.8, 0.9], "altitude": [0.0, 3000.0, 6000.0, 9000.0]})
+    gains = np.add.outer(np.arange(5.0), np.arange(4.0))
+    for bump in bumps:
+        gains[bump] += 1.0
+    red = agssd(gain_models(gains.reshape(-1).tolist()), delta=1.0, criterion="optimal", grid=grid, sigma=SIGMA)
+    best = None
+    for mi in itertools.chain.from_iterable(itertools.combinations(range(1, 4), r) for r in range(4)):
+        for ai in itertools.chain.from_iterable(itertools.combinations(range(1, 3), r) for r in range(3)):
+            kept = ([0, *mi, 4], [0, *ai, 3])
+            if max(_bilinear_errors(gains, kept).values(), default=0.0) <= 1.0 + 1e-9:
+                n = len(kept[0]) * len(kept[1])
+                best = n if best is None else min(best, n)
+    kept = tuple(list(r) for r in red.retained_axes)
+    assert len(red.retained) == best
+    assert max(_bilinear_errors(gains, kept).values(), default=0.0) <= 1.0 + 1e-9 and red.certified  # type: ignore[arg-type]
