@@ -209,26 +209,29 @@ def _bilinear_errors(gains: np.ndarray, kept: tuple[list[int], list[int]]) -> di
     return out
 
 
-@pytest.mark.parametrize("bumps", [[(2, 1)], [(0, 1)], [(4, 2)], [(1, 0)], [(0, 1), (0, 2)]])
-def test_optimal_tensor_meets_the_bound_with_the_fewest_points(bumps: list[tuple[int, int]]) -> None:
+@pytest.mark.parametrize(("altitudes", "bumps"), [(4, [(2, 1)]), (4, [(0, 1)]), (4, [(4, 2)]), (4, [(1, 0)]),
+                                                  (4, [(0, 1), (0, 2)]), (2, [(2, 1)]), (1, [(2, 0)])])
+def test_optimal_tensor_meets_the_bound_with_the_fewest_points(altitudes: int, bumps: list[tuple[int, int]]) -> None:
     # Gains g = i + j on a 5 x 4 grid (bilinear: interpolated gains are exact up to rounding) plus a bump of 1 at
     # a point, whose error when dropped is sqrt 3 > delta = 1.  Brute force over every tensor sub-grid with the
     # closed-form errors: the optimum has the fewest points that meet the bound.  The bumps sit on the first or
     # the last Mach slice (the dynamic programme checks those on their own) and inside; two bumps on the first
-    # slice need every altitude.
+    # slice need every altitude; with two altitudes and one (a one-value axis) the other axis' index sets are
+    # the trivial ones.
     import itertools
 
     from lpv_model_server.parameter_grid import ParameterGrid
 
-    grid = ParameterGrid({"mach": [0.5, 0.6, 0.7, 0.8, 0.9], "altitude": [0.0, 3000.0, 6000.0, 9000.0]})
-    gains = np.add.outer(np.arange(5.0), np.arange(4.0))
+    grid = ParameterGrid({"mach": [0.5, 0.6, 0.7, 0.8, 0.9], "altitude": np.linspace(0.0, 9000.0, altitudes)})
+    gains = np.add.outer(np.arange(5.0), np.arange(float(altitudes)))
     for bump in bumps:
         gains[bump] += 1.0
     red = agssd(gain_models(gains.reshape(-1).tolist()), delta=1.0, criterion="optimal", grid=grid, sigma=SIGMA)
     best = None
     for mi in itertools.chain.from_iterable(itertools.combinations(range(1, 4), r) for r in range(4)):
-        for ai in itertools.chain.from_iterable(itertools.combinations(range(1, 3), r) for r in range(3)):
-            kept = ([0, *mi, 4], [0, *ai, 3])
+        for ai in itertools.chain.from_iterable(itertools.combinations(range(1, altitudes - 1), r)
+                                                for r in range(max(altitudes - 1, 1))):
+            kept = ([0, *mi, 4], sorted({0, *ai, altitudes - 1}))
             if max(_bilinear_errors(gains, kept).values(), default=0.0) <= 1.0 + 1e-9:
                 n = len(kept[0]) * len(kept[1])
                 best = n if best is None else min(best, n)
