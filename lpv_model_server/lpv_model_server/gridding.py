@@ -774,7 +774,7 @@ class _TensorSpans:
         """The points span ``(i, k)`` answers for, middle first along ``big``."""
         rows = [self.slices[j] for j in _middle_first(i, k)]
         rows.append(self.slices[k][~self.kept[k]])
-        return np.concatenate(rows) if rows else np.zeros(0, dtype=np.intp)
+        return np.concatenate(rows)
 
     def node_ok(self, i: int, delta: float) -> bool:
         """Whether the points of ``big`` index ``i`` outside the other axes' retained values meet the bound."""
