@@ -649,17 +649,13 @@ def _lines(interp: _Interpolant, grid: ParameterGrid, axis: int,
 
 
 def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str) -> list[int]:
-    """The 1-D criterion on one axis, every span checked on every line of ``family``."""
+    """The 1-D criterion ``"agssd"`` or ``"interpolation"`` on one axis, every span checked on every line of
+    ``family`` (``"optimal"`` on several axes is :func:`_optimal_tensor`)."""
     if p == 1:
         return [0]
-    scratch: dict[tuple[int, int], float] = {}
     if criterion == "agssd":
         return _agssd_published(p, delta, family.pair)
-    if criterion == "interpolation":
-        return _greedy(p, delta, family, scratch)
-    retained = _optimal(p, delta, family, scratch)
-    assert retained is not None  # every span of two neighbours is admissible on lines
-    return retained
+    return _greedy(p, delta, family, {})
 
 
 def _greedy(p: int, delta: float, interp: _Interpolant | _LineFamily,

@@ -159,17 +159,29 @@ def test_cmca_sums_eq21_over_every_point_of_the_grid(aligned: AlignmentResult) -
 @pytest.mark.parametrize(("shape", "delta"), [((5, 4), 0.02), ((7, 5), 0.01), ((7, 5), 0.02)])
 def test_interpolation_refines_at_the_worst_point_on_its_widest_cell_axis(shape: tuple[int, int],
                                                                           delta: float) -> None:
-    # The documented refinement, replayed with the independent errors: from the per-axis selection, add the
+    # The documented criterion, replayed with the independent errors: on each axis the 1-D interpolation
+    # criterion (greedy farthest spans) with every span checked on every line along that axis; then add the
     # index of the worst dropped point (ties: the lower point) on the axis, among those where it is dropped,
     # whose retained cell around it spans the most grid values (ties: the first axis), until every dropped
     # point is within delta.  (These bounds need refining: the per-axis selection alone exceeds them.)
-    from lpv_model_server.gridding import _axis_criterion, _Interpolant, _lines
+    from independent import aero_system, difference, greedy_spans, h2_shifted, lerp_system
 
     al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, shape[0]), "altitude": np.linspace(0.0, 9000.0,
                                                                                                   shape[1])}))
     g = al.grid
-    interp = _Interpolant(al.models, metric="h2", sigma=al.sigma, tol=1e-8, par=np.zeros(g.size))
-    kept = [_axis_criterion(_lines(interp, g, a), n, delta, "interpolation") for a, n in enumerate(g.shape)]
+    idx = np.arange(g.size).reshape(g.shape)
+
+    def line_worst(axis: int, i: int, k: int) -> float:
+        v = g.values[axis]
+        worst = 0.0
+        for ln in np.moveaxis(idx, axis, -1).reshape(-1, g.shape[axis]):
+            ends = aero_system(al.models[int(ln[i])]), aero_system(al.models[int(ln[k])])
+            for j in range(i + 1, k):
+                lerp = lerp_system(*ends, (v[j] - v[i]) / (v[k] - v[i]))
+                worst = max(worst, h2_shifted(difference(aero_system(al.models[int(ln[j])]), lerp), al.sigma))
+        return worst
+
+    kept = [greedy_spans(n, delta, lambda i, k, a=a: line_worst(a, i, k)) for a, n in enumerate(g.shape)]
     errs = _reference_errors(al, kept)
     assert max(errs.values()) > delta
     while errs and max(errs.values()) > delta:
@@ -243,3 +255,16 @@ def test_optimal_on_a_grid_whose_longer_axis_is_not_the_first() -> None:
                         best = count if best is None else min(best, count)
         red = agssd(al, delta=delta, criterion="optimal")
         assert len(red.retained) == best and red.certified
+
+
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+def test_a_one_value_axis_keeps_its_value(criterion: str) -> None:
+    # A 5 x 1 grid: the altitude axis has one value, always kept; the Mach axis is reduced as on a 1-D grid.
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, 5), "altitude": [3000.0]}))
+    delta = 8.0 if criterion == "agssd" else 0.2  # eq. (14) bounds pair distances: much larger than the errors
+    red = agssd(al, delta=delta, criterion=criterion)
+    assert red.retained_axes[1] == (0,) and red.retained_axes[0][0] == 0 and red.retained_axes[0][-1] == 4
+    assert len(red.retained_axes[0]) < 5
+    ref = _reference_errors(al, [list(r) for r in red.retained_axes])
+    if criterion != "agssd":
+        assert max(ref.values()) <= delta * (1 + 1e-9)
