@@ -60,3 +60,66 @@ def test_aeroelastic_partition_keeps_d_and_every_name() -> None:
     assert ae.state_names == mm.model.state_names[nr:]
     assert (ae.input_names, ae.disturbance_names, ae.output_names) == (
         ("elevator", "aileron"), ("gust",), ("tip", "root", "nz"))
+
+
+def _blocks_model(seed: int = 0) -> tuple[StateSpaceModel, np.ndarray]:
+    """Three modes in a random basis: a complex pair with input and output, a complex pair without input
+    (zero rows of [B E] in the block basis) and a real mode without output (zero column of C)."""
+    rng = np.random.default_rng(seed)
+    a = np.zeros((5, 5))
+    a[0:2, 0:2] = [[-0.5, 4.0], [-4.0, -0.5]]
+    a[2:4, 2:4] = [[-0.3, 9.0], [-9.0, -0.3]]
+    a[4, 4] = -20.0
+    bw = rng.normal(size=(5, 3))
+    bw[2:4] = 0.0
+    c = rng.normal(size=(4, 5))
+    c[:, 4] = 0.0
+    t = np.eye(5) + 0.3 * rng.normal(size=(5, 5))
+    ti = np.linalg.inv(t)
+    return StateSpaceModel(t @ a @ ti, t @ bw[:, :2], c @ ti, None, t @ bw[:, 2:]), t
+
+
+def test_modes_without_input_or_output_get_unit_eigenvectors() -> None:
+    # The module's rules: a mode with input and output is balanced, ||[B_j E_j]||_F = ||C_j||_F; a mode with no
+    # input or no output gets a unit-norm eigenvector v (x = v zeta + conj: the block's columns of T are
+    # Re v, Im v), phased by its input row beta = w [B E] when it has one, else by w (w v = 1): sum(ref^2) real
+    # positive and the largest-magnitude entry of the rotated reference positive.
+    model, _ = _blocks_model()
+    mm = modal_form(model)
+    assert mm.block_sizes == (2, 2, 1)
+    np.testing.assert_allclose(mm.eigenvalues, [-0.5 + 4.0j, -0.3 + 9.0j, -20.0], rtol=1e-12)
+    t, ti = mm.transform, np.linalg.inv(mm.transform)
+    bw = np.hstack([mm.model.b, mm.model.e])
+    s0 = mm.block(0)
+    assert np.linalg.norm(bw[s0]) == pytest.approx(np.linalg.norm(mm.model.c[:, s0]), rel=1e-10)
+    # mode 1: no input; a unit eigenvector (its phase is not specified: the rounding-level input row decides it)
+    o = mm.block(1).start
+    v = t[:, o] + 1j * t[:, o + 1]
+    assert np.linalg.norm(v) == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(bw[mm.block(1)], 0.0, atol=1e-12)
+    w = (ti[o] - 1j * ti[o + 1]) / 2.0  # the dual row: z = T^-1 x holds 2 Re(w x) and -2 Im(w x)
+    np.testing.assert_allclose(w @ v, 1.0, rtol=1e-10)
+    # mode 2: real, no output; unit eigenvector, its input row's largest entry positive
+    o = mm.block(2).start
+    assert np.linalg.norm(t[:, o]) == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(mm.model.c[:, o], 0.0, atol=1e-12)
+    assert bw[o][np.argmax(np.abs(bw[o]))] > 0
+    # the modal form is a similarity of the model
+    for s in (0.0, 5.0j, 9.0j):
+        g = model.c @ np.linalg.solve(s * np.eye(5) - model.a, model.b)
+        gm = mm.model.c @ np.linalg.solve(s * np.eye(5) - mm.model.a, mm.model.b)
+        np.testing.assert_allclose(gm, g, rtol=1e-9, atol=1e-12)
+
+
+def test_with_model_replaces_the_model_and_keeps_the_rest() -> None:
+    model, _ = _blocks_model(1)
+    mm = modal_form(model, point=(0.7, 3000.0), parameter=0.7)
+    other = StateSpaceModel(mm.model.a, 2.0 * mm.model.b, mm.model.c, None, mm.model.e)
+    same = mm.with_model(other)
+    assert same.model is other and same.block_sizes == mm.block_sizes and same.n_rigid == mm.n_rigid
+    assert same.eigenvalues is mm.eigenvalues and same.rigid_eigenvalues is mm.rigid_eigenvalues
+    assert same.transform is mm.transform and same.parameter == 0.7 and same.point == (0.7, 3000.0)
+    eig = mm.eigenvalues[::-1]
+    moved = mm.with_model(other, block_sizes=[1, 2, 2], eigenvalues=eig)
+    assert moved.block_sizes == (1, 2, 2) and moved.eigenvalues is eig and moved.n_modes == 3
+    assert [moved.block(j) for j in range(3)] == [slice(0, 1), slice(1, 3), slice(3, 5)]
