@@ -123,3 +123,43 @@ def test_with_model_replaces_the_model_and_keeps_the_rest() -> None:
     moved = mm.with_model(other, block_sizes=[1, 2, 2], eigenvalues=eig)
     assert moved.block_sizes == (1, 2, 2) and moved.eigenvalues is eig and moved.n_modes == 3
     assert [moved.block(j) for j in range(3)] == [slice(0, 1), slice(1, 3), slice(3, 5)]
+
+
+def _s_k(a: np.ndarray) -> np.ndarray:
+    """Reciprocal eigenvalue condition numbers |w v| / (|w| |v|) from scipy's left and right eigenvectors."""
+    import scipy.linalg
+
+    _lam, wl, vr = scipy.linalg.eig(a, left=True, right=True)
+    return np.abs(np.sum(wl.conj() * vr, axis=0)) / (np.linalg.norm(wl, axis=0) * np.linalg.norm(vr, axis=0))
+
+
+def test_the_condition_limit_is_one_over_s_k() -> None:
+    # A non-normal 2 x 2 (eigenvalues -1 and -1.001, coupling 1e3): condition 1 / s_k from scipy's left and
+    # right eigenvectors (independent of modal.py's dual rows); the limit just above it passes, just below refuses.
+    a = np.array([[-1.0, 1e3], [0.0, -1.001]])
+    cond = float(np.max(1.0 / _s_k(a)))
+    assert 1e5 < cond < 1e7
+    model = StateSpaceModel(a, [[0.0], [1.0]], [[1.0, 0.0]])
+    modal_form(model, cond_limit=cond * 1.01)
+    with pytest.raises(ModalFormError, match=r"nearly defective \(condition .* > .*\); the model cannot be "
+                       r"block-diagonalised reliably$"):
+        modal_form(model, cond_limit=cond * 0.99)
+
+
+def test_repeated_means_relative_to_the_eigenvalue_with_a_floor_relative_to_the_largest() -> None:
+    def diag(*lam: float) -> StateSpaceModel:
+        n = len(lam)
+        return StateSpaceModel(np.diag(lam), np.ones((n, 1)), np.ones((1, n)))
+
+    # at |lambda| = 100 a separation of 5e-8 is 5e-10 relative: repeated (repeat_tol 1e-9); 5e-6 is not
+    with pytest.raises(ModalFormError, match=r"eigenvalue -100 is repeated \(also -100\); a modal basis is not "
+                       r"unique and cannot be aligned$"):
+        modal_form(diag(-100.0, -100.0 - 5e-8, -1.0))
+    modal_form(diag(-100.0, -100.0 - 5e-6, -1.0))
+    # tiny eigenvalues are compared relative to themselves down to the floor 1e-12 max |lambda| ...
+    modal_form(diag(-1e-8, -2e-8, -100.0))
+    # ... below which they count as repeated
+    with pytest.raises(ModalFormError, match="is repeated"):
+        modal_form(diag(0.0, -1e-20, -100.0))
+    # the floor is relative to the largest eigenvalue, whatever its size
+    modal_form(diag(0.0, -1e-22, -1e-3))
