@@ -163,3 +163,27 @@ def test_repeated_means_relative_to_the_eigenvalue_with_a_floor_relative_to_the_
         modal_form(diag(0.0, -1e-20, -100.0))
     # the floor is relative to the largest eigenvalue, whatever its size
     modal_form(diag(0.0, -1e-22, -1e-3))
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-9])
+def test_every_driven_mode_is_balanced_with_a_positive_leading_input(scale: float) -> None:
+    # The module's rules for modes with input and output, complex pairs and real modes alike: the block's
+    # input rows and output columns have equal Frobenius norms, and the largest-magnitude entry of its first
+    # input row is positive.  The tiny scale (entries ~1e-9) must not make a driven mode count as "no input".
+    rng = np.random.default_rng(4)
+    a = np.zeros((6, 6))
+    a[0:2, 0:2] = [[-0.5, 4.0], [-4.0, -0.5]]
+    a[2:4, 2:4] = [[-0.3, 9.0], [-9.0, -0.3]]
+    a[4, 4], a[5, 5] = -2.0, -20.0
+    t = np.eye(6) + 0.3 * rng.normal(size=(6, 6))
+    ti = np.linalg.inv(t)
+    bw = scale * rng.normal(size=(6, 3))
+    c = scale * rng.normal(size=(4, 6))
+    mm = modal_form(StateSpaceModel(t @ a @ ti, t @ bw[:, :2], c @ ti, None, t @ bw[:, 2:]))
+    assert sorted(mm.block_sizes) == [1, 1, 2, 2]
+    out = np.hstack([mm.model.b, mm.model.e])
+    for j in range(mm.n_modes):
+        s = mm.block(j)
+        assert np.linalg.norm(out[s]) == pytest.approx(np.linalg.norm(mm.model.c[:, s]), rel=1e-9), j
+        row = out[s.start]
+        assert row[np.argmax(np.abs(row))] > 0, j
