@@ -187,3 +187,26 @@ def test_every_driven_mode_is_balanced_with_a_positive_leading_input(scale: floa
         assert np.linalg.norm(out[s]) == pytest.approx(np.linalg.norm(mm.model.c[:, s]), rel=1e-9), j
         row = out[s.start]
         assert row[np.argmax(np.abs(row))] > 0, j
+
+
+def test_rigid_selection_takes_whole_pairs_in_participation_order() -> None:
+    # States 0-1 carry a complex pair (-0.1 +- 1j) and state 2 a real mode (-0.05), weakly coupled to the
+    # aeroelastic pair on states 3-4.  One rigid state (0) participates most in the pair, which cannot be split:
+    # the real mode is taken if it is the rigid state; one rigid state among pairs only fails with the reason.
+    a = np.zeros((5, 5))
+    a[0:2, 0:2] = [[-0.1, 1.0], [-1.0, -0.1]]
+    a[2, 2] = -0.05
+    a[3:5, 3:5] = [[-0.5, 8.0], [-8.0, -0.5]]
+    a[0, 3] = a[2, 4] = 0.01
+    model = StateSpaceModel(a, np.ones((5, 1)), np.ones((1, 5)))
+    mm = modal_form(model, rigid_states=[0, 1, 2])
+    assert mm.n_rigid == 3 and mm.block_sizes == (2,)
+    np.testing.assert_allclose(np.sort_complex(mm.rigid_eigenvalues), [-0.1 - 1j, -0.1 + 1j, -0.05], rtol=1e-9)
+    real_only = modal_form(model, rigid_states=[2])
+    assert real_only.n_rigid == 1 and real_only.block_sizes == (2, 2)
+    np.testing.assert_allclose(real_only.rigid_eigenvalues, [-0.05], rtol=1e-9)
+    # without a real mode there is no way to pick one rigid eigenvalue
+    pairs = StateSpaceModel(np.delete(np.delete(a, 2, 0), 2, 1), np.ones((4, 1)), np.ones((1, 4)))
+    with pytest.raises(ModalFormError, match=r"^cannot pick 1 rigid-body eigenvalues without splitting a complex "
+                       r"pair$"):
+        modal_form(pairs, rigid_states=[0])
