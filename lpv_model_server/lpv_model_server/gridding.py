@@ -768,18 +768,14 @@ def _lines(interp: _Interpolant, grid: ParameterGrid, axis: int,
 
 
 def _axis_criterion(family: _LineFamily, p: int, delta: float, criterion: str, executor: Executor) -> list[int]:
-    """The 1-D criterion on one axis, every span checked on every line of ``family`` (ahead on a cluster)."""
+    """The 1-D criterion ``"agssd"`` or ``"interpolation"`` on one axis, every span checked on every line of
+    ``family`` (ahead on a cluster; ``"optimal"`` on several axes is :func:`_optimal_tensor`)."""
     if p == 1:
         return [0]
-    scratch: dict[tuple[int, int], float] = {}
     checker = _ahead(family, delta, executor, p, criterion)
     if criterion == "agssd":
         return _agssd_published(p, delta, checker.pair)
-    if criterion == "interpolation":
-        return _greedy(p, delta, checker, scratch)
-    retained = _optimal(p, delta, checker, scratch)
-    assert retained is not None  # every span of two neighbours is admissible on lines
-    return retained
+    return _greedy(p, delta, checker, {})
 
 
 def _greedy(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int]:
@@ -893,7 +889,7 @@ class _TensorSpans(_Spans):
         """The points span ``(i, k)`` answers for, middle first along ``big``."""
         rows = [self.slices[j] for j in _middle_first(i, k)]
         rows.append(self.slices[k][~self.kept[k]])
-        return np.concatenate(rows) if rows else np.zeros(0, dtype=np.intp)
+        return np.concatenate(rows)
 
     def node_ok(self, i: int, delta: float) -> bool:
         """Whether the points of ``big`` index ``i`` outside the other axes' retained values meet the bound."""

@@ -154,3 +154,117 @@ def test_cmca_sums_eq21_over_every_point_of_the_grid(aligned: AlignmentResult) -
     sub = aligned.grid.subgrid(red.retained_axes)[0]
     grid = res.grid(red.retained, axes=sub)
     assert grid.grid == sub and grid.models[0].n_states == 2 * len(res.retained)
+
+
+@pytest.mark.parametrize(("shape", "delta"), [((7, 5), 0.0075), ((7, 5), 0.02), ((9, 5), 0.01), ((9, 5), 0.02), ((7, 4), 0.01), ((8, 5), 0.015)])
+def test_interpolation_refines_at_the_worst_point_on_its_widest_cell_axis(shape: tuple[int, int],
+                                                                          delta: float) -> None:
+    # The documented criterion, replayed with the independent errors: on each axis the 1-D interpolation
+    # criterion (greedy farthest spans) with every span checked on every line along that axis; then add the
+    # index of the worst dropped point (ties: the lower point) on the axis, among those where it is dropped,
+    # whose retained cell around it spans the most grid values (ties: the first axis), until every dropped
+    # point is within delta.  (These bounds need refining: the per-axis selection alone exceeds them.)
+    from independent import aero_system, difference, greedy_spans, h2_shifted, lerp_system
+
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, shape[0]), "altitude": np.linspace(0.0, 9000.0,
+                                                                                                  shape[1])}))
+    g = al.grid
+    idx = np.arange(g.size).reshape(g.shape)
+
+    def line_worst(axis: int, i: int, k: int) -> float:
+        v = g.values[axis]
+        worst = 0.0
+        for ln in np.moveaxis(idx, axis, -1).reshape(-1, g.shape[axis]):
+            ends = aero_system(al.models[int(ln[i])]), aero_system(al.models[int(ln[k])])
+            for j in range(i + 1, k):
+                lerp = lerp_system(*ends, (v[j] - v[i]) / (v[k] - v[i]))
+                worst = max(worst, h2_shifted(difference(aero_system(al.models[int(ln[j])]), lerp), al.sigma))
+        return worst
+
+    kept = [greedy_spans(n, delta, lambda i, k, a=a: line_worst(a, i, k)) for a, n in enumerate(g.shape)]
+    errs = _reference_errors(al, kept)
+    assert max(errs.values()) > delta
+    while errs and max(errs.values()) > delta:
+        j = min(errs, key=lambda q: (-errs[q], q))
+        multi = g.multi_index(j)
+        best, width = -1, -1
+        for a, r in enumerate(kept):
+            if multi[a] not in r:
+                pos = int(np.searchsorted(r, multi[a]))
+                if r[pos] - r[pos - 1] > width:
+                    best, width = a, r[pos] - r[pos - 1]
+        kept[best] = sorted([*kept[best], multi[best]])
+        errs = _reference_errors(al, kept)
+    red = agssd(al, delta=delta, criterion="interpolation")
+    assert [list(r) for r in red.retained_axes] == kept
+
+
+@pytest.mark.parametrize("criterion", ["interpolation", "optimal"])
+def test_an_error_equal_to_delta_is_within_the_bound(criterion: str) -> None:
+    # The bound is inclusive (<=): with delta equal to the largest remaining error of its own reduction (the
+    # very float the code computed; found by iterating delta <- max error to a fixed point), the reduction is
+    # the same as with delta one ulp above it.
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, 7), "altitude": np.linspace(0.0, 9000.0, 5)}))
+    for d in (0.01, 0.02):
+        e = d
+        for _ in range(10):
+            red = agssd(al, delta=e, criterion=criterion)
+            if red.max_error == e:
+                break
+            e = red.max_error
+        assert red.max_error == e
+        above = agssd(al, delta=float(np.nextafter(e, np.inf)), criterion=criterion)
+        assert red.retained_axes == above.retained_axes
+
+
+def test_agssd_hinf_holds_eq15_on_every_line_by_slicot(aligned: AlignmentResult) -> None:
+    # Eq. (14) with the sigma-Hinf distance of eq. (15) on a 2-D grid: for every dropped run of every axis, the
+    # first retained and the last dropped point are within delta on every line, by SLICOT AB13DD (slycot) on the
+    # shifted difference system; and some run was dropped.
+    from independent import aero_system, difference, hinf_shifted
+
+    delta = 10.0  # the Hinf distances of this set are larger than its H2 ones
+    red = agssd(aligned, delta=delta, criterion="agssd", metric="hinf", tol=1e-10)
+    g = aligned.grid
+    idx = np.arange(g.size).reshape(g.shape)
+    runs = 0
+    for a, kept in enumerate(red.retained_axes):
+        lines = np.moveaxis(idx, a, -1).reshape(-1, g.shape[a])
+        for i, k in itertools.pairwise(kept):
+            if k > i + 1:
+                runs += 1
+                worst = max(hinf_shifted(difference(aero_system(aligned.models[int(ln[i])]),
+                                                    aero_system(aligned.models[int(ln[k - 1])])), aligned.sigma)
+                            for ln in lines)
+                assert worst <= delta * (1 + 1e-8)
+    assert runs > 0 and red.metric == "hinf"
+
+
+def test_optimal_on_a_grid_whose_longer_axis_is_not_the_first() -> None:
+    # The exact N-D optimum enumerates the shorter axes and runs the dynamic programme along the longest one;
+    # here that is the second axis.  Brute force over every tensor sub-grid with the independent errors.
+    al = align_modes(modal_set({"mach": [0.5, 0.7, 0.9], "altitude": np.linspace(0.0, 9000.0, 6)}))
+    for delta in (0.02, 0.08):
+        best = None
+        for inner_m in ([], [1]):
+            for size in range(5):
+                for inner_h in itertools.combinations(range(1, 5), size):
+                    kept = [[0, *inner_m, 2], [0, *inner_h, 5]]
+                    if max(_reference_errors(al, kept).values(), default=0.0) <= delta:
+                        count = len(kept[0]) * len(kept[1])
+                        best = count if best is None else min(best, count)
+        red = agssd(al, delta=delta, criterion="optimal")
+        assert len(red.retained) == best and red.certified
+
+
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+def test_a_one_value_axis_keeps_its_value(criterion: str) -> None:
+    # A 5 x 1 grid: the altitude axis has one value, always kept; the Mach axis is reduced as on a 1-D grid.
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, 5), "altitude": [3000.0]}))
+    delta = 8.0 if criterion == "agssd" else 0.2  # eq. (14) bounds pair distances: much larger than the errors
+    red = agssd(al, delta=delta, criterion=criterion)
+    assert red.retained_axes[1] == (0,) and red.retained_axes[0][0] == 0 and red.retained_axes[0][-1] == 4
+    assert len(red.retained_axes[0]) < 5
+    ref = _reference_errors(al, [list(r) for r in red.retained_axes])
+    if criterion != "agssd":
+        assert max(ref.values()) <= delta * (1 + 1e-9)

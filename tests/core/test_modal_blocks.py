@@ -60,3 +60,153 @@ def test_aeroelastic_partition_keeps_d_and_every_name() -> None:
     assert ae.state_names == mm.model.state_names[nr:]
     assert (ae.input_names, ae.disturbance_names, ae.output_names) == (
         ("elevator", "aileron"), ("gust",), ("tip", "root", "nz"))
+
+
+def _blocks_model(seed: int = 0) -> tuple[StateSpaceModel, np.ndarray]:
+    """Three modes in a random basis: a complex pair with input and output, a complex pair without input
+    (zero rows of [B E] in the block basis) and a real mode without output (zero column of C)."""
+    rng = np.random.default_rng(seed)
+    a = np.zeros((5, 5))
+    a[0:2, 0:2] = [[-0.5, 4.0], [-4.0, -0.5]]
+    a[2:4, 2:4] = [[-0.3, 9.0], [-9.0, -0.3]]
+    a[4, 4] = -20.0
+    bw = rng.normal(size=(5, 3))
+    bw[2:4] = 0.0
+    c = rng.normal(size=(4, 5))
+    c[:, 4] = 0.0
+    t = np.eye(5) + 0.3 * rng.normal(size=(5, 5))
+    ti = np.linalg.inv(t)
+    return StateSpaceModel(t @ a @ ti, t @ bw[:, :2], c @ ti, None, t @ bw[:, 2:]), t
+
+
+def test_modes_without_input_or_output_get_unit_eigenvectors() -> None:
+    # The module's rules: a mode with input and output is balanced, ||[B_j E_j]||_F = ||C_j||_F; a mode with no
+    # input or no output gets a unit-norm eigenvector v (x = v zeta + conj: the block's columns of T are
+    # Re v, Im v), phased by its input row beta = w [B E] when it has one, else by w (w v = 1): sum(ref^2) real
+    # positive and the largest-magnitude entry of the rotated reference positive.
+    model, _ = _blocks_model()
+    mm = modal_form(model)
+    assert mm.block_sizes == (2, 2, 1)
+    np.testing.assert_allclose(mm.eigenvalues, [-0.5 + 4.0j, -0.3 + 9.0j, -20.0], rtol=1e-12)
+    t, ti = mm.transform, np.linalg.inv(mm.transform)
+    bw = np.hstack([mm.model.b, mm.model.e])
+    s0 = mm.block(0)
+    assert np.linalg.norm(bw[s0]) == pytest.approx(np.linalg.norm(mm.model.c[:, s0]), rel=1e-10)
+    # mode 1: no input; a unit eigenvector (its phase is not specified: the rounding-level input row decides it)
+    o = mm.block(1).start
+    v = t[:, o] + 1j * t[:, o + 1]
+    assert np.linalg.norm(v) == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(bw[mm.block(1)], 0.0, atol=1e-12)
+    w = (ti[o] - 1j * ti[o + 1]) / 2.0  # the dual row: z = T^-1 x holds 2 Re(w x) and -2 Im(w x)
+    np.testing.assert_allclose(w @ v, 1.0, rtol=1e-10)
+    # mode 2: real, no output; unit eigenvector, its input row's largest entry positive
+    o = mm.block(2).start
+    assert np.linalg.norm(t[:, o]) == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(mm.model.c[:, o], 0.0, atol=1e-12)
+    assert bw[o][np.argmax(np.abs(bw[o]))] > 0
+    # the modal form is a similarity of the model
+    for s in (0.0, 5.0j, 9.0j):
+        g = model.c @ np.linalg.solve(s * np.eye(5) - model.a, model.b)
+        gm = mm.model.c @ np.linalg.solve(s * np.eye(5) - mm.model.a, mm.model.b)
+        np.testing.assert_allclose(gm, g, rtol=1e-9, atol=1e-12)
+
+
+def test_with_model_replaces_the_model_and_keeps_the_rest() -> None:
+    model, _ = _blocks_model(1)
+    mm = modal_form(model, point=(0.7, 3000.0), parameter=0.7)
+    other = StateSpaceModel(mm.model.a, 2.0 * mm.model.b, mm.model.c, None, mm.model.e)
+    same = mm.with_model(other)
+    assert same.model is other and same.block_sizes == mm.block_sizes and same.n_rigid == mm.n_rigid
+    assert same.eigenvalues is mm.eigenvalues and same.rigid_eigenvalues is mm.rigid_eigenvalues
+    assert same.transform is mm.transform and same.parameter == 0.7 and same.point == (0.7, 3000.0)
+    eig = mm.eigenvalues[::-1]
+    moved = mm.with_model(other, block_sizes=[1, 2, 2], eigenvalues=eig)
+    assert moved.block_sizes == (1, 2, 2) and moved.eigenvalues is eig and moved.n_modes == 3
+    assert [moved.block(j) for j in range(3)] == [slice(0, 1), slice(1, 3), slice(3, 5)]
+
+
+def _s_k(a: np.ndarray) -> np.ndarray:
+    """Reciprocal eigenvalue condition numbers |w v| / (|w| |v|) from scipy's left and right eigenvectors."""
+    import scipy.linalg
+
+    _lam, wl, vr = scipy.linalg.eig(a, left=True, right=True)
+    return np.abs(np.sum(wl.conj() * vr, axis=0)) / (np.linalg.norm(wl, axis=0) * np.linalg.norm(vr, axis=0))
+
+
+def test_the_condition_limit_is_one_over_s_k() -> None:
+    # A non-normal 2 x 2 (eigenvalues -1 and -1.001, coupling 1e3): condition 1 / s_k from scipy's left and
+    # right eigenvectors (independent of modal.py's dual rows); the limit just above it passes, just below refuses.
+    a = np.array([[-1.0, 1e3], [0.0, -1.001]])
+    cond = float(np.max(1.0 / _s_k(a)))
+    assert 1e5 < cond < 1e7
+    model = StateSpaceModel(a, [[0.0], [1.0]], [[1.0, 0.0]])
+    modal_form(model, cond_limit=cond * 1.01)
+    with pytest.raises(ModalFormError, match=r"nearly defective \(condition .* > .*\); the model cannot be "
+                       r"block-diagonalised reliably$"):
+        modal_form(model, cond_limit=cond * 0.99)
+
+
+def test_repeated_means_relative_to_the_eigenvalue_with_a_floor_relative_to_the_largest() -> None:
+    def diag(*lam: float) -> StateSpaceModel:
+        n = len(lam)
+        return StateSpaceModel(np.diag(lam), np.ones((n, 1)), np.ones((1, n)))
+
+    # at |lambda| = 100 a separation of 5e-8 is 5e-10 relative: repeated (repeat_tol 1e-9); 5e-6 is not
+    with pytest.raises(ModalFormError, match=r"eigenvalue -100 is repeated \(also -100\); a modal basis is not "
+                       r"unique and cannot be aligned$"):
+        modal_form(diag(-100.0, -100.0 - 5e-8, -1.0))
+    modal_form(diag(-100.0, -100.0 - 5e-6, -1.0))
+    # tiny eigenvalues are compared relative to themselves down to the floor 1e-12 max |lambda| ...
+    modal_form(diag(-1e-8, -2e-8, -100.0))
+    # ... below which they count as repeated
+    with pytest.raises(ModalFormError, match="is repeated"):
+        modal_form(diag(0.0, -1e-20, -100.0))
+    # the floor is relative to the largest eigenvalue, whatever its size
+    modal_form(diag(0.0, -1e-22, -1e-3))
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-9])
+def test_every_driven_mode_is_balanced_with_a_positive_leading_input(scale: float) -> None:
+    # The module's rules for modes with input and output, complex pairs and real modes alike: the block's
+    # input rows and output columns have equal Frobenius norms, and the largest-magnitude entry of its first
+    # input row is positive.  The tiny scale (entries ~1e-9) must not make a driven mode count as "no input".
+    rng = np.random.default_rng(4)
+    a = np.zeros((6, 6))
+    a[0:2, 0:2] = [[-0.5, 4.0], [-4.0, -0.5]]
+    a[2:4, 2:4] = [[-0.3, 9.0], [-9.0, -0.3]]
+    a[4, 4], a[5, 5] = -2.0, -20.0
+    t = np.eye(6) + 0.3 * rng.normal(size=(6, 6))
+    ti = np.linalg.inv(t)
+    bw = scale * rng.normal(size=(6, 3))
+    c = scale * rng.normal(size=(4, 6))
+    mm = modal_form(StateSpaceModel(t @ a @ ti, t @ bw[:, :2], c @ ti, None, t @ bw[:, 2:]))
+    assert sorted(mm.block_sizes) == [1, 1, 2, 2]
+    out = np.hstack([mm.model.b, mm.model.e])
+    for j in range(mm.n_modes):
+        s = mm.block(j)
+        assert np.linalg.norm(out[s]) == pytest.approx(np.linalg.norm(mm.model.c[:, s]), rel=1e-9), j
+        row = out[s.start]
+        assert row[np.argmax(np.abs(row))] > 0, j
+
+
+def test_rigid_selection_takes_whole_pairs_in_participation_order() -> None:
+    # States 0-1 carry a complex pair (-0.1 +- 1j) and state 2 a real mode (-0.05), weakly coupled to the
+    # aeroelastic pair on states 3-4.  One rigid state (0) participates most in the pair, which cannot be split:
+    # the real mode is taken if it is the rigid state; one rigid state among pairs only fails with the reason.
+    a = np.zeros((5, 5))
+    a[0:2, 0:2] = [[-0.1, 1.0], [-1.0, -0.1]]
+    a[2, 2] = -0.05
+    a[3:5, 3:5] = [[-0.5, 8.0], [-8.0, -0.5]]
+    a[0, 3] = a[2, 4] = 0.01
+    model = StateSpaceModel(a, np.ones((5, 1)), np.ones((1, 5)))
+    mm = modal_form(model, rigid_states=[0, 1, 2])
+    assert mm.n_rigid == 3 and mm.block_sizes == (2,)
+    np.testing.assert_allclose(np.sort_complex(mm.rigid_eigenvalues), [-0.1 - 1j, -0.1 + 1j, -0.05], rtol=1e-9)
+    real_only = modal_form(model, rigid_states=[2])
+    assert real_only.n_rigid == 1 and real_only.block_sizes == (2, 2)
+    np.testing.assert_allclose(real_only.rigid_eigenvalues, [-0.05], rtol=1e-9)
+    # without a real mode there is no way to pick one rigid eigenvalue
+    pairs = StateSpaceModel(np.delete(np.delete(a, 2, 0), 2, 1), np.ones((4, 1)), np.ones((1, 4)))
+    with pytest.raises(ModalFormError, match=r"^cannot pick 1 rigid-body eigenvalues without splitting a complex "
+                       r"pair$"):
+        modal_form(pairs, rigid_states=[0])
