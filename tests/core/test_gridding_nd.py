@@ -156,7 +156,8 @@ def test_cmca_sums_eq21_over_every_point_of_the_grid(aligned: AlignmentResult) -
     assert grid.grid == sub and grid.models[0].n_states == 2 * len(res.retained)
 
 
-@pytest.mark.parametrize(("shape", "delta"), [((7, 5), 0.0075), ((7, 5), 0.02), ((9, 5), 0.01), ((9, 5), 0.02), ((7, 4), 0.01), ((8, 5), 0.015)])
+@pytest.mark.parametrize(("shape", "delta"), [((7, 5), 0.0075), ((7, 5), 0.02), ((9, 5), 0.01), ((9, 5), 0.02),
+                                               ((7, 4), 0.01), ((8, 5), 0.015)])
 def test_interpolation_refines_at_the_worst_point_on_its_widest_cell_axis(shape: tuple[int, int],
                                                                           delta: float) -> None:
     # The documented criterion, replayed with the independent errors: on each axis the 1-D interpolation
