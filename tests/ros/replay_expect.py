@@ -136,6 +136,7 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
     pub: tuple[Point, int, int] | None = None
     last_key: Event | None = None
     flags_now = 0
+    near_stale = False  # a tentative stale republication was predicted (see offer)
 
     def unstable_modes(point: Point | None) -> tuple[str, ...]:
         if point is None:
@@ -159,16 +160,24 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
             events.append(key)
             last_key = key
 
-    def offer(flags: int, optional: bool = False) -> None:
-        nonlocal pub, flags_now
+    def offer(flags: int, optional: bool = False, tentative: bool = False) -> None:
+        """Predict a publication of ``served`` with ``flags``; a ``tentative`` one (the node may or may not
+        make it) leaves the deadband reference as it was, and makes the next stale one optional."""
+        nonlocal pub, flags_now, near_stale
+        if near_stale and flags & STALE:  # the node made the tentative one instead, or this one
+            optional, near_stale = True, False
         flags_now = flags
         if served is not None and (pub is None or status != pub[1] or flags != pub[2]
                                    or any(abs(v - w) > db for v, w, db in zip(served, pub[0], deadbands,
                                                                               strict=True))):
-            pub = (served, status, flags)
+            entry = (served, status, flags)
             if optional:
                 optional_models.add(len(models))
-            models.append(pub)
+            models.append(entry)
+            if tentative:
+                near_stale = True
+            else:
+                pub = entry
 
     for t, axis, v in zip(np.asarray(times).tolist(), axes, np.asarray(values).tolist(), strict=True):
         # A silence that began since the previous input: the health tick notices it at the latest
@@ -177,7 +186,7 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
         if seen and not flags_now & STALE and stale(t) and all(lt is not None for lt in last_t.values()):
             began = min(lt for lt in seen if t - lt > staleness_timeout) + staleness_timeout
             optional = t <= began + TICK + MARGIN
-            offer(STALE | (STUCK if stuck() else 0), optional)
+            offer(STALE | (STUCK if stuck() else 0), optional, tentative=optional)
             emit((condition, True, stuck(), unstable_modes(served)), optional)
         latest[axis] = v
         last_t[axis] = t
@@ -216,5 +225,7 @@ def assert_matches(got: list[Any], want: list[Any], optional: frozenset[int], wh
             j += 1
         elif i not in optional:
             raise AssertionError(f"{what}: expected #{i} {w}, got #{j} {got[j] if j < len(got) else 'nothing'} "
-                                 f"(context: {got[max(0, j - 2):j + 3]})")
+                                 f"(context: {got[max(0, j - 2):j + 3]}; expected around it: "
+                                 f"{[(k, want[k], k in optional) for k in range(max(0, i - 3), i + 3)
+                                     if k < len(want)]})")
     assert j == len(got), f"{what}: {len(got) - j} more than expected from #{j}: {got[j:j + 5]}"
