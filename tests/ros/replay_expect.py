@@ -224,8 +224,7 @@ def assert_matches(got: list[Any], want: list[Any], optional: frozenset[int], wh
         if j < len(got) and got[j] == w:
             j += 1
         elif i not in optional:
+            around = [(k, want[k], k in optional) for k in range(max(0, i - 3), min(len(want), i + 3))]
             raise AssertionError(f"{what}: expected #{i} {w}, got #{j} {got[j] if j < len(got) else 'nothing'} "
-                                 f"(context: {got[max(0, j - 2):j + 3]}; expected around it: "
-                                 f"{[(k, want[k], k in optional) for k in range(max(0, i - 3), i + 3)
-                                     if k < len(want)]})")
+                                 f"(context: {got[max(0, j - 2):j + 3]}; expected around it: {around})")
     assert j == len(got), f"{what}: {len(got) - j} more than expected from #{j}: {got[j:j + 5]}"
