@@ -16,6 +16,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -84,21 +85,26 @@ class Cluster:
 def _start_scheduler(tmp: Path) -> Cluster:
     sfile = tmp / "scheduler.json"
     proc = subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                             "--scheduler-file", str(sfile)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while True:
-        # The scheduler writes the file once it listens; poll it with a deadline (and notice a dead process).
-        if sfile.exists():
-            try:
-                address = json.loads(sfile.read_text())["address"]
-                break
-            except (ValueError, KeyError):
-                pass
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            raise RuntimeError(f"dask scheduler did not start (exit code {proc.poll()})")
-        time.sleep(0.05)
-    return Cluster(address, sfile, [proc])
+                             "--scheduler-file", str(sfile)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    listening = threading.Event()
+    address: list[str] = []
+
+    def drain() -> None:
+        # The scheduler logs "Scheduler at: tcp://host:port" once it listens (the workers wait for its
+        # scheduler file themselves); the rest of its log is read and dropped so that the pipe never fills.
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            if "Scheduler at:" in line and not address:
+                address.append(line.split("Scheduler at:", 1)[1].strip())
+                listening.set()
+        listening.set()  # the process ended: wake the waiter, which then sees it
+
+    threading.Thread(target=drain, daemon=True).start()
+    if not listening.wait(START_TIMEOUT_S) or not address:
+        proc.kill()
+        raise RuntimeError(f"dask scheduler did not start (exit code {proc.poll()})")
+    return Cluster(address[0], sfile, [proc])
 
 
 @pytest.fixture(scope="module")
