@@ -208,6 +208,18 @@ def permute_modes(mm: ModalModel, order: Sequence[int]) -> ModalModel:
     return _rebuild(mm, perm, m.a[np.ix_(idx, idx)], bw, m.c[:, idx])
 
 
+def _match_factors(rbeta: ComplexArray, rgamma: ComplexArray, beta: ComplexArray, gamma: ComplexArray,
+                   two: NDArray[np.bool_]) -> ComplexArray:
+    """The factor of each block's basis (last-but-one axis; any leading axes) nearest the reference's:
+    ``conj(z) / |z|`` for a complex pair, the sign for a real mode (see :func:`_matched_vectors`)."""
+    bdot = np.einsum("...ji,...ji->...j", rbeta.conj(), beta)
+    gdot = np.einsum("...ji,...ji->...j", rgamma.conj(), gamma)
+    z = 4.0 * bdot + np.conj(gdot)
+    absz = np.abs(z)
+    rot = np.where(absz > 0, np.conj(z) / np.where(absz > 0, absz, 1.0), 1.0)
+    return np.where(two, rot, np.where((bdot + gdot).real < 0, -1.0, 1.0))
+
+
 def _matched_vectors(rbeta: ComplexArray, rgamma: ComplexArray, beta: ComplexArray, gamma: ComplexArray,
                      two: NDArray[np.bool_]) -> tuple[ComplexArray, ComplexArray]:
     """Rotate (complex pair) or flip (real mode) each block's vectors towards the reference's.
@@ -218,17 +230,11 @@ def _matched_vectors(rbeta: ComplexArray, rgamma: ComplexArray, beta: ComplexArr
     and the columns of ``C_j`` ``Re gamma`` and ``Im gamma``, so the cost is a constant minus
     ``2 Re(e^{j theta} z)`` with ``z = 4 beta_ref^H beta + conj(gamma_ref^H gamma)``: minimal at
     ``e^{j theta} = conj(z) / |z|`` (any ``theta`` when ``z = 0``).  The block's scale stays as
-    fixed by the modal-form normalisation.
+    fixed by the modal-form normalisation.  For a real mode: the sign of
+    ``Re(beta_ref^H beta + gamma_ref^H gamma)`` (its row and column are ``sqrt(2)`` times the vectors).
     """
-    bdot = np.einsum("ji,ji->j", rbeta.conj(), beta)
-    gdot = np.einsum("ji,ji->j", rgamma.conj(), gamma)
-    z = 4.0 * bdot + np.conj(gdot)
-    absz = np.abs(z)
-    rot = np.where(absz > 0, np.conj(z) / np.where(absz > 0, absz, 1.0), 1.0)
-    sign = np.where((bdot + gdot).real < 0, -1.0, 1.0)
-    fb = np.where(two, rot, sign)
-    fg = np.where(two, rot.conj(), sign)
-    return beta * fb[:, None], gamma * fg[:, None]
+    f = _match_factors(rbeta, rgamma, beta, gamma, two)
+    return beta * f[:, None], gamma * np.conj(f)[:, None]
 
 
 def _blocks_to_arrays(mm: ModalModel, order: NDArray[np.intp], beta: ComplexArray,
@@ -402,12 +408,7 @@ def _twisted_faces(grid: ParameterGrid, edges: NDArray[np.intp], data: Sequence[
     gamma = np.stack([d[2][perms[i]] for i, d in enumerate(data)])
     two = data[0][3][perms[0]] == 2
     i, j = edges[:, 0], edges[:, 1]
-    bdot = np.einsum("emk,emk->em", beta[i].conj(), beta[j])
-    gdot = np.einsum("emk,emk->em", gamma[i].conj(), gamma[j])
-    z = 4.0 * bdot + np.conj(gdot)
-    absz = np.abs(z)
-    step = np.where(two, np.where(absz > 0, np.conj(z) / np.where(absz > 0, absz, 1.0), 1.0),
-                    np.where((bdot + gdot).real < 0, -1.0, 1.0))
+    step = _match_factors(beta[i], gamma[i], beta[j], gamma[j], two)
     where = {(int(a), int(b)): e for e, (a, b, _x) in enumerate(edges)}
     out: list[dict[str, object]] = []
     for (r, s), corners in grid.faces():
