@@ -43,6 +43,7 @@ Edge cases (decided once)
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -161,119 +162,123 @@ def _fmt(lam: complex) -> str:
     return f"{z.real:.6g}" if z.imag == 0 else f"{z.real:.6g}{z.imag:+.6g}j"
 
 
-def _check_spectrum(lam: ComplexArray, s_k: FloatArray, where: str, repeat_tol: float, cond_limit: float) -> None:
-    scale = max(float(np.max(np.abs(lam))), 1e-300)
-    cond = 1.0 / np.maximum(s_k, 1e-300)
-    sep = np.abs(lam[:, None] - lam[None, :])
-    np.fill_diagonal(sep, np.inf)
-    nearest = np.argmin(sep, axis=1)
-    close = sep[np.arange(lam.size), nearest] <= repeat_tol * np.maximum(np.abs(lam), 1e-12 * scale)
-    # the first eigenvalue (in LAPACK's order) that fails either test is the one reported
-    bad = np.flatnonzero((cond > cond_limit) | close)
-    if bad.size:
-        k = int(bad[0])
-        if cond[k] > cond_limit:
-            raise ModalFormError(
-                f"{where}eigenvalue {_fmt(lam[k])} is nearly defective (condition {cond[k]:.3g} "
-                f"> {cond_limit:.3g}); the model cannot be block-diagonalised reliably")
-        j = int(nearest[k])
+def _check_spectrum(lam: ComplexArray, heads: NDArray[np.intp], s_h: FloatArray, where: str, repeat_tol: float,
+                    cond_limit: float) -> None:
+    """Refuse a nearly defective or repeated eigenvalue: ``lam`` (n,) every eigenvalue, ``heads`` (h,) the index
+    of each real one and of each pair's upper member, ``s_h`` (h,) their reciprocal condition numbers.
+
+    A pair's lower member has its upper member's condition and mirrored distances, and follows it in
+    LAPACK's order, so testing the heads against the whole spectrum finds the first failing eigenvalue.
+    """
+    mag = np.abs(lam)
+    lh = lam[heads]
+    sep = np.abs(lh[:, None] - lam[None, :])
+    sep[np.arange(heads.size), heads] = np.inf
+    tol = repeat_tol * np.maximum(mag[heads], 1e-12 * max(float(mag.max()), 1e-300))
+    bad = np.flatnonzero((s_h * cond_limit < 1.0) | (sep.min(axis=1) <= tol))
+    if bad.size == 0:
+        return
+    k = int(bad[0])  # the first eigenvalue (in LAPACK's order) that fails either test is the one reported
+    cond = 1.0 / max(float(s_h[k]), 1e-300)
+    if cond > cond_limit:
         raise ModalFormError(
-            f"{where}eigenvalue {_fmt(lam[k])} is repeated (also {_fmt(lam[j])}); a modal basis is not unique "
-            "and cannot be aligned")
+            f"{where}eigenvalue {_fmt(lh[k])} is nearly defective (condition {cond:.3g} "
+            f"> {cond_limit:.3g}); the model cannot be block-diagonalised reliably")
+    j = int(np.argmin(sep[k]))
+    raise ModalFormError(
+        f"{where}eigenvalue {_fmt(lh[k])} is repeated (also {_fmt(lam[j])}); a modal basis is not unique "
+        "and cannot be aligned")
 
 
-def _rigid_selection(lam: ComplexArray, part: FloatArray, n_rigid: int, where: str) -> NDArray[np.bool_]:
-    """Pick the ``n_rigid`` eigenvalues (conjugates together) most participating in the rigid states."""
-    chosen = np.zeros(lam.size, dtype=bool)
+def _rigid_selection(pair: NDArray[np.bool_], part: FloatArray, n_rigid: int, where: str) -> NDArray[np.bool_]:
+    """Pick real modes and whole pairs (``pair`` (h,) true for a pair), ``n_rigid`` states in all, in order of
+    decreasing participation ``part`` (h,) in the rigid states; a mode that would overshoot is passed over."""
+    chosen = np.zeros(pair.size, dtype=bool)
     count = 0
     for k in np.argsort(-part, kind="stable"):
-        if count == n_rigid:
-            break
-        if chosen[k] or lam[k].imag < 0:
-            continue
-        size = 2 if lam[k].imag > 0 else 1
-        if count + size > n_rigid:
-            continue
-        chosen[k] = True
-        if size == 2:
-            chosen[int(np.argmin(np.abs(lam - np.conj(lam[k]))))] = True
-        count += size
-    if count != n_rigid:
-        raise ModalFormError(f"{where}cannot pick {n_rigid} rigid-body eigenvalues without splitting a complex pair")
-    return chosen
+        size = 2 if pair[k] else 1
+        if count + size <= n_rigid:
+            chosen[k] = True
+            count += size
+            if count == n_rigid:
+                return chosen
+    raise ModalFormError(f"{where}cannot pick {n_rigid} rigid-body eigenvalues without splitting a complex pair")
 
 
-def _normalise(v: ComplexArray, w: ComplexArray, bw: FloatArray, c: FloatArray, real: bool) -> ComplexArray:
-    """Scale the right eigenvector ``v`` (with ``w v = 1``) per the module's normalisation."""
-    beta = w @ bw
-    gamma = c @ v
-    nb, ng = float(np.linalg.norm(beta)), float(np.linalg.norm(gamma))
-    in_norm = nb if real else 2.0 * nb
-    if in_norm * ng <= 1e-14 * max(in_norm, ng, 1e-300) ** 2:
-        scale = 1.0 / float(np.linalg.norm(v))
-        phase_ref = beta if nb > 0 else w
-    else:
-        scale = np.sqrt(in_norm / ng)
-        phase_ref = beta
-    # v' = c v  =>  beta' = beta / c ; rotate so that sum(beta'^2) is real positive.
+@functools.lru_cache(maxsize=64)
+def _mode_state_names(real: tuple[bool, ...]) -> tuple[str, ...]:
+    """Modal state names, block after block: ``mode<j>`` for a real mode, ``mode<j>_re, mode<j>_im`` for a pair."""
+    return tuple(name for j, r in enumerate(real) for name in ((f"mode{j}",) if r else (f"mode{j}_re", f"mode{j}_im")))
+
+
+@functools.lru_cache(maxsize=32)
+def _workspace(n: int) -> int:
+    """LAPACK workspace for :func:`_eigen` at order ``n``: the larger of dgeev's (right vectors) and dgetri's
+    optimal sizes, by their own queries.  dgeev's blocked Hessenberg reduction makes it 1.3x faster at
+    n = 408 than the wrapper's minimal default (bench/bench_modal.py)."""
+    geev, info_geev = scipy.linalg.lapack.dgeev_lwork(n, compute_vl=0, compute_vr=1)
+    getri, info_getri = scipy.linalg.lapack.dgetri_lwork(n)
+    sizes = [int(np.real(x)) for x, info in ((geev, info_geev), (getri, info_getri)) if info == 0]
+    return max(4 * n, 1, *sizes)
+
+
+def _eigen(a: FloatArray, where: str) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Real and imaginary parts of the eigenvalues, the right eigenvectors ``P`` in LAPACK's real storage
+    and ``Q = P^-1``.
+
+    dgeev stores a conjugate pair ``(k, k + 1)`` (upper member first) as ``v_k = p_k + j p_(k+1)``,
+    ``v_(k+1) = conj(v_k)``, so ``V = P M`` with ``M``'s pair block ``[[1, 1], [j, -j]]`` and the dual rows
+    ``W = V^-1 = M^-1 Q``: ``w_k = (q_k - j q_(k+1)) / 2`` from the rows ``q`` of ``Q``, and ``w = q_k`` for a
+    real mode.  These are the left eigenvectors scaled so that ``w_k v_k = 1``, which is the scaling every
+    use here needs, from one real inverse instead of dgeev's own left vectors or a complex inverse.  ``a`` is
+    a validated, finite float64 matrix, so scipy's wrapper checks are skipped.  A nearly defective matrix
+    has a nearly singular ``P``; :func:`_check_spectrum` refuses it from the same numbers.
+    """
+    wr, wi, _vl, p, info = scipy.linalg.lapack.dgeev(a, compute_vl=0, compute_vr=1, lwork=_workspace(a.shape[0]))
+    if info != 0:
+        raise ModalFormError(f"{where}the eigenvalue problem did not converge (LAPACK dgeev info = {info})")
+    lu, piv, info = scipy.linalg.lapack.dgetrf(p)
+    if info == 0:
+        q, info = scipy.linalg.lapack.dgetri(lu, piv, lwork=_workspace(a.shape[0]))
+    if info != 0:
+        raise ModalFormError(f"{where}the eigenvectors are linearly dependent (a defective eigenvalue); the model "
+                             "cannot be block-diagonalised")
+    return wr, wi, p, q
+
+
+def _odd_factor(v_norm: float, w: ComplexArray, beta: ComplexArray, real: bool) -> complex:
+    """The factor of a mode with no input or no output: unit-norm ``v`` (``v_norm = |v|``), phase fixed by its
+    input row ``beta`` (by its dual row ``w`` when ``beta = 0``)."""
+    phase_ref = beta if float(np.linalg.norm(beta)) > 0 else w
     s2 = complex(np.sum(phase_ref * phase_ref))
     rot = 1.0 if real or abs(s2) == 0 else np.exp(0.5j * np.angle(s2))
     ref_rot = (phase_ref / rot).real
     if ref_rot[int(np.argmax(np.abs(ref_rot)))] < 0:
         rot = -rot
-    return np.asarray(v * scale * rot)
+    return complex(rot / v_norm)
 
 
-def _eigen(a: FloatArray, where: str) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
-    """Eigenvalues, the dual (left) eigenvector rows ``W = V^-1`` and the right eigenvectors ``V`` (columns).
+def _normalising_factors(beta: ComplexArray, gamma: ComplexArray,
+                         real: NDArray[np.bool_]) -> tuple[ComplexArray, NDArray[np.bool_]]:
+    """The factor ``f_k`` of each mode's right eigenvector (``v' = f v``, ``w' = w / f``) that fixes its basis
+    freedom per the module's normalisation, and the modes without input or output (``odd``), whose factor
+    :func:`_odd_factor` gives instead.
 
-    LAPACK's dgeev for ``V`` (right vectors only, unpacked from its real storage) and one LU
-    inverse for ``W``: the rows of ``V^-1`` are the left eigenvectors scaled so that
-    ``w_k v_k = 1``, which is the scaling every use here needs, at about a third of the cost of
-    dgeev's own left vectors (at n = 40: 0.03 ms against 0.1 ms).  ``a`` is a validated, finite
-    float64 matrix, so scipy's wrapper checks and copies are skipped.  A nearly defective matrix
-    has a nearly singular ``V``; :func:`_check_spectrum` refuses it from the same numbers.
+    ``beta = w [B E]`` (m, nu + nw) and ``gamma = C v`` (ny, m) of each mode (``w v = 1``), ``real`` (m,) true for
+    a real mode.  Since ``beta' = beta / f``: ``|f| = sqrt(|[B E]_j| / |C_j|)`` balances the block's input rows
+    (``2 |beta|`` for a pair, ``|beta|`` for a real mode) against its output columns, and the phase makes
+    ``sum(beta'^2)`` real positive with the largest input entry positive.
     """
-    wr, wi, _vl, vr, info = scipy.linalg.lapack.dgeev(a, compute_vl=0, compute_vr=1)
-    if info != 0:
-        raise ModalFormError(f"{where}the eigenvalue problem did not converge (LAPACK dgeev info = {info})")
-    lam = wr + 1j * wi
-    # dgeev packs a conjugate pair (k, k + 1) as v_k = x_k + j x_(k+1), v_(k+1) = conj(v_k).
-    first = np.flatnonzero(wi > 0)
-    vec = vr.astype(np.complex128)
-    vec[:, first] = vr[:, first] + 1j * vr[:, first + 1]
-    vec[:, first + 1] = np.conj(vec[:, first])
-    try:
-        dual = np.linalg.inv(vec)
-    except np.linalg.LinAlgError:
-        raise ModalFormError(f"{where}the eigenvectors are linearly dependent (a defective eigenvalue); the model "
-                             "cannot be block-diagonalised") from None
-    return lam, dual, vec
-
-
-def _normalise_all(v: ComplexArray, w: ComplexArray, bw: FloatArray, c: FloatArray,
-                   real: NDArray[np.bool_]) -> ComplexArray:
-    """:func:`_normalise` of every column ``v[:, k]`` (with its row ``w[k]``) at once."""
-    beta = w @ bw
-    gamma = c @ v
-    nb = np.linalg.norm(beta, axis=1)
-    ng = np.linalg.norm(gamma, axis=0)
+    nb = np.sqrt(np.einsum("ij,ij->i", beta, beta.conj()).real)
+    ng = np.sqrt(np.einsum("ij,ij->j", gamma, gamma.conj()).real)
     in_norm = np.where(real, nb, 2.0 * nb)
     odd = in_norm * ng <= 1e-14 * np.maximum(np.maximum(in_norm, ng), 1e-300) ** 2
-    out = np.empty_like(v)
-    for k in np.flatnonzero(odd):  # no input or no output through this mode: the rules' special case
-        out[:, k] = _normalise(v[:, k], w[k], bw, c, bool(real[k]))
-    ok = ~odd
-    if np.any(ok):
-        b = beta[ok]
-        scale = np.sqrt(in_norm[ok] / ng[ok])
-        s2 = np.sum(b * b, axis=1)
-        rot = np.where(real[ok] | (s2 == 0), 1.0 + 0j, np.exp(0.5j * np.angle(s2)))
-        ref_rot = (b / rot[:, None]).real
-        top = ref_rot[np.arange(ref_rot.shape[0]), np.argmax(np.abs(ref_rot), axis=1)]
-        rot = np.where(top < 0, -rot, rot)
-        out[:, ok] = v[:, ok] * (scale * rot)[None, :]
-    return out
+    scale = np.sqrt(in_norm / np.where(odd, 1.0, ng))  # ng > 0 where not odd
+    s2 = np.einsum("ij,ij->i", beta, beta)
+    rot = np.where(real | (s2 == 0), 1.0 + 0j, np.exp(0.5j * np.angle(s2)))
+    ref_rot = (beta / rot[:, None]).real
+    top = ref_rot[np.arange(ref_rot.shape[0]), np.argmax(np.abs(ref_rot), axis=1)]
+    return np.where(top < 0, -rot, rot) * scale, odd
 
 
 @single_blas_thread
@@ -311,69 +316,103 @@ def modal_form(model: StateSpaceModel, *, rigid_states: Sequence[int] = (), para
     a = model.a
     n = a.shape[0]
     rigid = list(rigid_states)
-    lam, wl, vr = _eigen(a, where)
+    wr, wi, p, q = _eigen(a, where)
+    lam = wr + 1j * wi
+    # One head per real mode or conjugate pair (the pair's upper member k, stored first by LAPACK, with its
+    # mate k + 1; a real mode is its own mate): v = p_k + j p_(k+1), w = (q_k - j q_(k+1)) / 2 (v = p_k, w = q_k
+    # if real), see _eigen.  Everything below works on P and Q's columns and rows.
+    heads = np.flatnonzero(wi >= 0)
+    pair = wi[heads] > 0
+    mate = heads + pair
+    half = np.where(pair, 0.5, 1.0)
     # s_k = |w_k v_k| / (|w_k| |v_k|) with w_k v_k = 1: the reciprocal of eigenvalue k's condition number.
-    s_k = 1.0 / (np.linalg.norm(wl, axis=1) * np.linalg.norm(vr, axis=0))
-    _check_spectrum(lam, s_k, where, repeat_tol, cond_limit)
-    part = np.abs(wl[:, rigid] * vr[rigid, :].T).sum(axis=1) if rigid else np.zeros(n)
-    is_rigid = _rigid_selection(lam, part, len(rigid), where) if rigid else np.zeros(n, dtype=bool)
+    pn = np.einsum("ij,ij->j", p, p)
+    qn = np.einsum("ij,ij->i", q, q)
+    v_norm = np.sqrt(pn[heads] + pair * pn[mate])
+    s_h = 1.0 / (v_norm * half * np.sqrt(qn[heads] + pair * qn[mate]))
+    _check_spectrum(lam, heads, s_h, where, repeat_tol, cond_limit)
+    if rigid:
+        qs, ps = q[:, rigid], p[rigid, :].T  # (n, n_rigid): w_k and v_k on the rigid states
+        w_r = half[:, None] * (qs[heads] - 1j * (qs[mate] * pair[:, None]))
+        v_r = ps[heads] + 1j * (ps[mate] * pair[:, None])
+        is_rigid = _rigid_selection(pair, np.abs(w_r * v_r).sum(axis=1), len(rigid), where)
+    else:
+        is_rigid = np.zeros(heads.size, dtype=bool)
 
-    bw = np.hstack([model.b, model.e])
-    cand = np.flatnonzero(~is_rigid & (lam.imag >= 0))
-    aero = cand[np.lexsort((lam[cand].imag, np.abs(lam[cand])))]  # by |lambda|, then Im lambda
-    real = lam[aero].imag == 0
-    vn = _normalise_all(vr[:, aero], wl[aero], bw, model.c, real)
-    sizes = [1 if r else 2 for r in real.tolist()]
-    eigs = [complex(z) for z in lam[aero]]
-    # columns: Re v (and Im v of a complex pair), block after block
-    parts = np.empty((n, 2 * len(aero)))
-    parts[:, 0::2] = vn.real
-    parts[:, 1::2] = vn.imag
+    cand = np.flatnonzero(~is_rigid)
+    lc = lam[heads[cand]]
+    aero = cand[np.lexsort((lc.imag, np.abs(lc)))]  # by |lambda|, then Im lambda
+    ka, ma, real = heads[aero], mate[aero], ~pair[aero]
+    eigs = lam[ka]
+    qb = q @ np.hstack([model.b, model.e])
+    pc = model.c @ p
+    beta = half[aero, None] * (qb[ka] - 1j * (qb[ma] * ~real[:, None]))
+    gamma = pc[:, ka] + 1j * (pc[:, ma] * ~real)
+    f, odd = _normalising_factors(beta, gamma, real)
+    for i in np.flatnonzero(odd):  # no input or no output through this mode: the rules' special case
+        w_i = half[aero[i]] * (q[ka[i]] - 1j * q[ma[i]] * (not real[i]))
+        f[i] = _odd_factor(float(v_norm[aero[i]]), w_i, beta[i], bool(real[i]))
+    g = 1.0 / f
+    # Columns of T, block after block: Re(f v) = fr p_k - fi p_(k+1) and, for a pair, Im(f v) = fi p_k + fr p_(k+1);
+    # rows of T^-1 their duals 2 Re(w / f) = gr q_k + gi q_(k+1), -2 Im(w / f) = -gi q_k + gr q_(k+1) (g = 1 / f;
+    # g q_k for a real mode), since x = 2 Re(w x) Re v - 2 Im(w x) Im v on a pair's plane.
     keep = np.ones(2 * len(aero), dtype=bool)
     keep[1::2] = ~real
-    cols: list[FloatArray] = [parts[:, keep]]
+    src = np.repeat(ka, 2)[keep], np.repeat(ma, 2)[keep]
+    cf = np.column_stack([f.real, -f.imag, f.imag, f.real]).reshape(-1, 2)[keep]  # (c1, c2) of each column
+    cg = np.column_stack([g.real, g.imag, -g.imag, g.real]).reshape(-1, 2)[keep]
+    cols: list[FloatArray] = [p[:, src[0]] * cf[:, 0] + p[:, src[1]] * cf[:, 1]]
+    rows: list[FloatArray] = [cg[:, :1] * q[src[0]] + cg[:, 1:] * q[src[1]]]
 
     if rigid:
-        # A real basis of the rigid invariant subspace: Re and Im of each chosen eigenvector in the upper
-        # half plane (a real one contributes itself), then normalised to the identity on the rigid states.
-        sel = np.flatnonzero(is_rigid & (lam.imag >= 0))
-        basis = np.column_stack([vr[:, sel].real, vr[:, sel[lam[sel].imag > 0]].imag])
-        sub = basis[rigid, :]
-        if np.linalg.cond(sub) > cond_limit:
+        # A real basis of the rigid invariant subspace: Re and Im of each chosen mode's eigenvector (P's columns
+        # k and k + 1; a real one contributes p_k), whose dual rows are Q's rows k and k + 1, then normalised to
+        # the identity on the rigid states: T_r = basis S^-1 with S = basis[rigid], its dual rows S Q[...].
+        sel = np.flatnonzero(is_rigid)
+        src_r = np.concatenate([heads[sel], mate[sel][pair[sel]]])
+        sub = p[rigid][:, src_r]
+        try:
+            sub_inv = np.linalg.inv(sub)
+        except np.linalg.LinAlgError:
+            sub_inv = np.full_like(sub, np.inf)
+        # condition number in the 1-norm (within a factor n_rigid of the 2-norm one)
+        if not np.abs(sub).sum(axis=0).max() * np.abs(sub_inv).sum(axis=0).max() <= cond_limit:
             raise ModalFormError(f"{where}the rigid states {tuple(rigid)} do not parametrise their invariant "
                                  "subspace (singular rigid basis)")
-        cols.insert(0, basis @ np.linalg.inv(sub))
+        cols.insert(0, p[:, src_r] @ sub_inv)
+        rows.insert(0, sub @ q[src_r])
+        lr = lam[heads[sel]]
+        rig_eigs = np.sort_complex(np.concatenate([lr, np.conj(lr[pair[sel]])]))
+    else:
+        rig_eigs = np.zeros(0, dtype=complex)
 
     t = np.hstack(cols) if cols else np.zeros((n, 0))
     if t.shape[1] != n:
         raise ModalFormError(f"{where}modal basis has {t.shape[1]} columns for {n} states")
-    lu = scipy.linalg.lu_factor(t)
+    t_inv = np.vstack(rows)
     nr = len(rigid)
     nu = model.n_inputs
-    # T^-1 [A T_rigid, B, E] in one solve: the aeroelastic blocks of T^-1 A T are known from the eigenvalues
-    # and its rigid-to-aeroelastic couplings vanish (the columns span invariant subspaces).
-    sol = scipy.linalg.lu_solve(lu, np.hstack([a @ t[:, :nr], model.b, model.e]))
+    # T^-1 [A T_rigid, B, E]: the aeroelastic blocks of T^-1 A T are known from the eigenvalues and its
+    # rigid-to-aeroelastic couplings vanish (the columns span invariant subspaces).
+    sol = t_inv @ np.hstack([a @ t[:, :nr], model.b, model.e])
     am = np.zeros((n, n))
     am[:nr, :nr] = sol[:nr, :nr]
-    o = nr
-    for size, lam_k in zip(sizes, eigs, strict=True):
-        if size == 2:
-            am[o:o + 2, o:o + 2] = [[lam_k.real, lam_k.imag], [-lam_k.imag, lam_k.real]]
-        else:
-            am[o, o] = lam_k.real
-        o += size
+    size = np.where(real, 1, 2)
+    o = nr + np.cumsum(size) - size  # first state of each block
+    am[o, o] = eigs.real
+    o2 = o[~real]
+    am[o2 + 1, o2 + 1] = eigs.real[~real]
+    am[o2, o2 + 1] = eigs.imag[~real]
+    am[o2 + 1, o2] = -eigs.imag[~real]
     bm = np.ascontiguousarray(sol[:, nr:nr + nu])
     em = np.ascontiguousarray(sol[:, nr + nu:])
     cm = model.c @ t
-    names = [model.state_names[k] for k in rigid]
-    for j, size in enumerate(sizes):
-        names += [f"mode{j}_re", f"mode{j}_im"] if size == 2 else [f"mode{j}"]
+    names = tuple(model.state_names[k] for k in rigid) + _mode_state_names(tuple(real.tolist()))
     out = StateSpaceModel(am, bm, cm, model.d, em, state_names=names, input_names=model.input_names,
                           disturbance_names=model.disturbance_names, output_names=model.output_names,
                           where=where)
-    rig_eigs = np.sort_complex(lam[is_rigid]) if rigid else np.zeros(0, dtype=complex)
-    pt = (float(parameter),) if point is None else tuple(float(v) for v in point)
-    return ModalModel(out, nr, tuple(sizes), np.array(eigs, dtype=complex), rig_eigs, t, float(parameter), pt)
+    pt = (float(parameter),) if point is None else tuple(float(x) for x in point)
+    return ModalModel(out, nr, tuple(size.tolist()), eigs, rig_eigs, t, float(parameter), pt)
 
 
 @single_blas_thread

@@ -210,3 +210,22 @@ def test_rigid_selection_takes_whole_pairs_in_participation_order() -> None:
     with pytest.raises(ModalFormError, match=r"^cannot pick 1 rigid-body eigenvalues without splitting a complex "
                        r"pair$"):
         modal_form(pairs, rigid_states=[0])
+
+
+def test_rigid_states_that_do_not_parametrise_their_subspace_are_refused() -> None:
+    # Eigenvectors v_a = (1, 1, 0), v_b = (1, 1, 1), v_c = (1, -1, -2) (V invertible, condition 6.9) with
+    # eigenvalues -1, -2, -3.  Participation in states 0-1 (|w_k[s] v_k[s]| summed, W = V^-1): 2, 2, 1, so
+    # modes a and b are the rigid ones, but their rows 0-1 are [[1, 1], [1, 1]]: the rigid coordinates cannot
+    # be those two states.  With v_b = (2, 1, 1) (participation 1.5, 1.5, 0.5) the same rows are invertible.
+    lam = np.diag([-1.0, -2.0, -3.0])
+    for v_b, ok in (((1.0, 1.0, 1.0), False), ((2.0, 1.0, 1.0), True)):
+        v = np.column_stack([(1.0, 1.0, 0.0), v_b, (1.0, -1.0, -2.0)])
+        model = StateSpaceModel(v @ lam @ np.linalg.inv(v), np.ones((3, 1)), np.ones((1, 3)))
+        if ok:
+            mm = modal_form(model, rigid_states=(0, 1))
+            np.testing.assert_allclose(mm.transform[:2, :2], np.eye(2), atol=1e-12)  # T[rigid, :n_rigid] = I
+            np.testing.assert_allclose(np.sort(mm.rigid_eigenvalues.real), [-2.0, -1.0], rtol=1e-12)
+            continue
+        with pytest.raises(ModalFormError, match=r"^grid point 2: the rigid states \(0, 1\) do not parametrise "
+                           r"their invariant subspace \(singular rigid basis\)$"):
+            modal_form(model, rigid_states=(0, 1), where="grid point 2: ")
