@@ -274,8 +274,8 @@ def _normalising_factors(beta: ComplexArray, gamma: ComplexArray,
     in_norm = np.where(real, nb, 2.0 * nb)
     odd = in_norm * ng <= 1e-14 * np.maximum(np.maximum(in_norm, ng), 1e-300) ** 2
     scale = np.sqrt(in_norm / np.where(odd, 1.0, ng))  # ng > 0 where not odd
-    s2 = np.einsum("ij,ij->i", beta, beta)
-    rot = np.where(real | (s2 == 0), 1.0 + 0j, np.exp(0.5j * np.angle(s2)))
+    # a real mode's sum(beta^2) is real and >= 0 (angle 0), so its rotation is 1 (its sign the only freedom)
+    rot = np.exp(0.5j * np.angle(np.einsum("ij,ij->i", beta, beta)))
     ref_rot = (beta / rot[:, None]).real
     top = ref_rot[np.arange(ref_rot.shape[0]), np.argmax(np.abs(ref_rot), axis=1)]
     return np.where(top < 0, -rot, rot) * scale, odd
