@@ -27,7 +27,10 @@ output columns ``[Re gamma, Im gamma]``.  We fix
 
 A real mode's scale is balanced the same way and its sign makes the
 largest-magnitude input entry positive.  A mode with no input or no output
-(``||beta|| ||gamma||`` negligible) gets a unit-norm eigenvector instead.
+(``||beta|| ||gamma||`` negligible) gets a unit-norm eigenvector instead, phased by
+itself: ``sum(v^2)`` real positive and the largest-magnitude entry of ``Re v``
+positive (its input row or output column is zero or rounding noise, so it cannot
+fix the phase; the mode is invisible in the transfer function either way).
 Alignment (:mod:`.alignment`) then matches each block's rotation/sign to its
 neighbour's so that elementwise interpolation is smooth.
 
@@ -246,16 +249,13 @@ def _eigen(a: FloatArray, where: str) -> tuple[FloatArray, FloatArray, FloatArra
     return wr, wi, p, q
 
 
-def _odd_factor(v_norm: float, w: ComplexArray, beta: ComplexArray, real: bool) -> complex:
-    """The factor of a mode with no input or no output: unit-norm ``v`` (``v_norm = |v|``), phase fixed by its
-    input row ``beta`` (by its dual row ``w`` when ``beta = 0``)."""
-    phase_ref = beta if float(np.linalg.norm(beta)) > 0 else w
-    s2 = complex(np.sum(phase_ref * phase_ref))
-    rot = 1.0 if real or abs(s2) == 0 else np.exp(0.5j * np.angle(s2))
-    ref_rot = (phase_ref / rot).real
-    if ref_rot[int(np.argmax(np.abs(ref_rot)))] < 0:
-        rot = -rot
-    return complex(rot / v_norm)
+def _odd_factor(v: ComplexArray) -> complex:
+    """The factor ``f`` of a mode with no input or no output, ``v`` its eigenvector from LAPACK (unit Euclidean
+    norm, which ``v' = f v`` keeps): ``sum(v'^2)`` real positive and the largest-magnitude entry of ``Re v'``
+    positive (a real mode: only the sign; a circular one, ``sum(v^2) = 0``, keeps LAPACK's phase)."""
+    rot = complex(np.exp(-0.5j * np.angle(np.sum(v * v))))  # angle(0) = 0: no rotation when it is not defined
+    ref = (v * rot).real
+    return -rot if ref[int(np.argmax(np.abs(ref)))] < 0 else rot
 
 
 def _normalising_factors(beta: ComplexArray, gamma: ComplexArray,
@@ -350,8 +350,7 @@ def modal_form(model: StateSpaceModel, *, rigid_states: Sequence[int] = (), para
     gamma = pc[:, ka] + 1j * (pc[:, ma] * ~real)
     f, odd = _normalising_factors(beta, gamma, real)
     for i in np.flatnonzero(odd):  # no input or no output through this mode: the rules' special case
-        w_i = half[aero[i]] * (q[ka[i]] - 1j * q[ma[i]] * (not real[i]))
-        f[i] = _odd_factor(float(v_norm[aero[i]]), w_i, beta[i], bool(real[i]))
+        f[i] = _odd_factor(p[:, ka[i]] + 1j * p[:, ma[i]] * (not real[i]))
     g = 1.0 / f
     # Columns of T, block after block: Re(f v) = fr p_k - fi p_(k+1) and, for a pair, Im(f v) = fi p_k + fr p_(k+1);
     # rows of T^-1 their duals 2 Re(w / f) = gr q_k + gi q_(k+1), -2 Im(w / f) = -gi q_k + gr q_(k+1) (g = 1 / f;

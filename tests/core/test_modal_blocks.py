@@ -79,12 +79,24 @@ def _blocks_model(seed: int = 0) -> tuple[StateSpaceModel, np.ndarray]:
     return StateSpaceModel(t @ a @ ti, t @ bw[:, :2], c @ ti, None, t @ bw[:, 2:]), t
 
 
-def test_modes_without_input_or_output_get_unit_eigenvectors() -> None:
+def _phased_by_itself(v: np.ndarray, *, circular: bool = False) -> None:
+    """The module's phase of a mode without input or output: unit norm, sum(v^2) real positive (Re v orthogonal
+    to Im v and the longer of the two; zero for a circular mode, whose phase is then free), the
+    largest-magnitude entry of Re v positive."""
+    assert np.linalg.norm(v) == pytest.approx(1.0, rel=1e-12)
+    s2 = np.sum(v * v)
+    assert abs(s2.imag) <= 1e-12 and (abs(s2.real) <= 1e-12 if circular else s2.real > 1e-3)
+    assert v.real[np.argmax(np.abs(v.real))] > 0
+
+
+@pytest.mark.filterwarnings("error")  # a zero output column must not be divided by (RuntimeWarning)
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_modes_without_input_or_output_get_unit_eigenvectors(seed: int) -> None:
     # The module's rules: a mode with input and output is balanced, ||[B_j E_j]||_F = ||C_j||_F; a mode with no
     # input or no output gets a unit-norm eigenvector v (x = v zeta + conj: the block's columns of T are
-    # Re v, Im v), phased by its input row beta = w [B E] when it has one, else by w (w v = 1): sum(ref^2) real
-    # positive and the largest-magnitude entry of the rotated reference positive.
-    model, _ = _blocks_model()
+    # Re v, Im v), phased by itself (its input row or output column is zero or rounding noise).  Four random
+    # bases, so that the phase rule meets eigenvectors whose signs and largest entries differ.
+    model, _ = _blocks_model(seed)
     mm = modal_form(model)
     assert mm.block_sizes == (2, 2, 1)
     np.testing.assert_allclose(mm.eigenvalues, [-0.5 + 4.0j, -0.3 + 9.0j, -20.0], rtol=1e-12)
@@ -92,18 +104,17 @@ def test_modes_without_input_or_output_get_unit_eigenvectors() -> None:
     bw = np.hstack([mm.model.b, mm.model.e])
     s0 = mm.block(0)
     assert np.linalg.norm(bw[s0]) == pytest.approx(np.linalg.norm(mm.model.c[:, s0]), rel=1e-10)
-    # mode 1: no input; a unit eigenvector (its phase is not specified: the rounding-level input row decides it)
+    # mode 1: no input; a unit eigenvector phased by itself (its input row is rounding noise)
     o = mm.block(1).start
     v = t[:, o] + 1j * t[:, o + 1]
-    assert np.linalg.norm(v) == pytest.approx(1.0, rel=1e-12)
+    _phased_by_itself(v)
     np.testing.assert_allclose(bw[mm.block(1)], 0.0, atol=1e-12)
     w = (ti[o] - 1j * ti[o + 1]) / 2.0  # the dual row: z = T^-1 x holds 2 Re(w x) and -2 Im(w x)
     np.testing.assert_allclose(w @ v, 1.0, rtol=1e-10)
-    # mode 2: real, no output; unit eigenvector, its input row's largest entry positive
+    # mode 2: real, no output; unit eigenvector, its largest entry positive
     o = mm.block(2).start
-    assert np.linalg.norm(t[:, o]) == pytest.approx(1.0, rel=1e-12)
+    _phased_by_itself(t[:, o] + 0j)
     np.testing.assert_allclose(mm.model.c[:, o], 0.0, atol=1e-12)
-    assert bw[o][np.argmax(np.abs(bw[o]))] > 0
     # the modal form is a similarity of the model
     for s in (0.0, 5.0j, 9.0j):
         g = model.c @ np.linalg.solve(s * np.eye(5) - model.a, model.b)
@@ -165,11 +176,13 @@ def test_repeated_means_relative_to_the_eigenvalue_with_a_floor_relative_to_the_
     modal_form(diag(0.0, -1e-22, -1e-3))
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
 @pytest.mark.parametrize("scale", [1.0, 1e-9])
-def test_every_driven_mode_is_balanced_with_a_positive_leading_input(scale: float) -> None:
+def test_every_driven_mode_is_balanced_with_a_positive_leading_input(scale: float, sign: float) -> None:
     # The module's rules for modes with input and output, complex pairs and real modes alike: the block's
     # input rows and output columns have equal Frobenius norms, and the largest-magnitude entry of its first
     # input row is positive.  The tiny scale (entries ~1e-9) must not make a driven mode count as "no input".
+    # Both signs of [B E]: each mode's leading entry comes out negative before the sign rule in one of them.
     rng = np.random.default_rng(4)
     a = np.zeros((6, 6))
     a[0:2, 0:2] = [[-0.5, 4.0], [-4.0, -0.5]]
@@ -177,7 +190,7 @@ def test_every_driven_mode_is_balanced_with_a_positive_leading_input(scale: floa
     a[4, 4], a[5, 5] = -2.0, -20.0
     t = np.eye(6) + 0.3 * rng.normal(size=(6, 6))
     ti = np.linalg.inv(t)
-    bw = scale * rng.normal(size=(6, 3))
+    bw = sign * scale * rng.normal(size=(6, 3))
     c = scale * rng.normal(size=(4, 6))
     mm = modal_form(StateSpaceModel(t @ a @ ti, t @ bw[:, :2], c @ ti, None, t @ bw[:, 2:]))
     assert sorted(mm.block_sizes) == [1, 1, 2, 2]
@@ -229,3 +242,73 @@ def test_rigid_states_that_do_not_parametrise_their_subspace_are_refused() -> No
         with pytest.raises(ModalFormError, match=r"^grid point 2: the rigid states \(0, 1\) do not parametrise "
                            r"their invariant subspace \(singular rigid basis\)$"):
             modal_form(model, rigid_states=(0, 1), where="grid point 2: ")
+
+
+@pytest.mark.parametrize(("b_scale", "c_scale"), [(1e-15, 1e-9), (1e-4, 1e6)])
+def test_no_input_is_relative_to_the_output_whatever_the_units(b_scale: float, c_scale: float) -> None:
+    # A driven pair whose input is 1e-6 (or 1e-10) of its output: far above the 1e-14 relative threshold of
+    # "no input or no output" (product of the norms against the square of the larger), so it is balanced, at
+    # any common scale.  A threshold that is not scale-free would call one of these "no input".
+    a = np.array([[-0.5, 4.0], [-4.0, -0.5]])
+    b, c = b_scale * np.array([[1.0], [0.3]]), c_scale * np.array([[0.7, 1.1]])
+    mm = modal_form(StateSpaceModel(a, b, c))
+    # A is already in block form, so the identity is one real basis of the pair; any other is a scaled rotation
+    # of it, which keeps ||B_j||_F ||C_j||_F: balanced, each is sqrt(||b|| ||c||) (closed form).
+    expected = np.sqrt(np.linalg.norm(b) * np.linalg.norm(c))
+    assert np.linalg.norm(mm.model.b) == pytest.approx(expected, rel=1e-9)
+    assert np.linalg.norm(mm.model.c) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.filterwarnings("error")
+def test_a_decoupled_mode_with_exactly_no_input_and_no_output() -> None:
+    # Block-diagonal A: the second pair has zero rows of B and zero columns of C, so its input row and output
+    # column are exactly zero (LAPACK keeps the structure); it gets a unit eigenvector, no NaN.  Its block is
+    # normal, so its eigenvector (1, j) / sqrt 2 is circular (sum(v^2) = 0): only the sign rule applies.
+    a = np.zeros((4, 4))
+    a[:2, :2] = [[-0.5, 4.0], [-4.0, -0.5]]
+    a[2:, 2:] = [[-0.3, 9.0], [-9.0, -0.3]]
+    model = StateSpaceModel(a, [[1.0], [0.3], [0.0], [0.0]], [[0.7, 1.1, 0.0, 0.0]])
+    mm = modal_form(model)
+    o = mm.block(1).start
+    np.testing.assert_array_equal(mm.model.b[o:o + 2], 0.0)
+    np.testing.assert_array_equal(mm.model.c[:, o:o + 2], 0.0)
+    _phased_by_itself(mm.transform[:, o] + 1j * mm.transform[:, o + 1], circular=True)
+
+
+def _diag(*lam: float) -> StateSpaceModel:
+    n = len(lam)
+    return StateSpaceModel(np.diag(lam), np.ones((n, 1)), np.ones((1, n)))
+
+
+def test_spectrum_limits_are_inclusive_and_exact() -> None:
+    # A diagonal A: LAPACK's eigenvectors are the unit vectors, so every condition number is exactly 1 (closed
+    # form) and the separations are exact.  Condition 1 at cond_limit 1 is not above the limit: accepted.
+    mm = modal_form(_diag(-2.0, -1.0, -50.0), repeat_tol=0.49, cond_limit=1.0)
+    np.testing.assert_array_equal(np.sort(mm.eigenvalues.real), [-50.0, -2.0, -1.0])
+    # |-2 - (-1)| = 1 = 0.5 |-2|: at the limit counts as repeated (only -2 fails: 1 > 0.5 |-1|); at condition
+    # exactly cond_limit the reason given is the repetition, not the conditioning.
+    with pytest.raises(ModalFormError, match=r"^eigenvalue -2 is repeated \(also -1\); a modal basis is not unique "
+                       r"and cannot be aligned$"):
+        modal_form(_diag(-2.0, -1.0, -50.0), repeat_tol=0.5, cond_limit=1.0)
+
+
+def test_a_pair_that_nearly_meets_its_conjugate_is_repeated() -> None:
+    # -1 +- 1e-13j: the pair's members are 2e-13 apart, below 1e-9 |lambda|; the upper member is the one named,
+    # its conjugate the other (the only failing eigenvalue tested: LAPACK stores the pair upper member first).
+    model = StateSpaceModel([[-1.0, 1e-13], [-1e-13, -1.0]], np.ones((2, 1)), np.ones((1, 2)))
+    with pytest.raises(ModalFormError, match=r"^eigenvalue -1\+1e-13j is repeated \(also -1-1e-13j\)"):
+        modal_form(model)
+
+
+def test_a_pair_that_would_overshoot_the_rigid_count_is_passed_over() -> None:
+    # One rigid state (0): it participates most in the pair on states 0-1, which cannot be split, and also in
+    # the real mode on state 2 (coupled into state 0): the pair is passed over and the real mode is the rigid one.
+    a = np.zeros((5, 5))
+    a[0:2, 0:2] = [[-0.1, 1.0], [-1.0, -0.1]]
+    a[2, 2] = -0.05
+    a[0, 2] = 0.02
+    a[3:5, 3:5] = [[-0.5, 8.0], [-8.0, -0.5]]
+    mm = modal_form(StateSpaceModel(a, np.ones((5, 1)), np.ones((1, 5))), rigid_states=[0])
+    assert mm.n_rigid == 1 and mm.block_sizes == (2, 2)
+    np.testing.assert_allclose(mm.rigid_eigenvalues, [-0.05], rtol=1e-12)
+    np.testing.assert_allclose(mm.transform[0, 0], 1.0, rtol=1e-12)  # T[rigid, :n_rigid] = I
