@@ -57,6 +57,8 @@ CONNECT_TIMEOUT_S = 10.0
 TASKS_PER_WORKER = 4
 #: MALLOC_TRIM_THRESHOLD_ of the workers of a local cluster (bytes; see :func:`open_executor`).
 MALLOC_TRIM_BYTES = 1 << 27
+#: MALLOC_MMAP_THRESHOLD_ of the workers of a local cluster (bytes): glibc's largest (32 MiB on 64 bits).
+MALLOC_MMAP_BYTES = 1 << 25
 #: How many times a task whose inputs were lost with a dead worker is resubmitted.
 MAX_RESUBMITS = 3
 #: The distributions a worker must have in the client's versions (import name, distribution name).
@@ -485,9 +487,14 @@ def open_executor(*, scheduler: str | None = None, workers: int | None = None, p
 
             where = f"local Dask cluster of {workers} workers"
             # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536: glibc then returns every
-            # freed block above 64 KiB to the system, and the search's MB-sized temporaries cost page
-            # faults each time (measured: span profiles 3 to 4 times slower than in process).
-            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": MALLOC_TRIM_BYTES}):
+            # freed block above 64 KiB to the system.  And a trim threshold set at all fixes glibc's mmap
+            # threshold at 128 KiB (otherwise it grows to the largest block freed, up to 32 MiB, as in
+            # this process), so every larger temporary is a fresh mapping that page-faults in.  The
+            # search's MB-sized temporaries made span profiles 3 to 5 times slower on a worker than in
+            # process (about 10^6 minor faults for 40 spans); with both thresholds raised they are not.
+            environ = "distributed.nanny.pre-spawn-environ."
+            with dask.config.set({f"{environ}MALLOC_TRIM_THRESHOLD_": MALLOC_TRIM_BYTES,
+                                  f"{environ}MALLOC_MMAP_THRESHOLD_": MALLOC_MMAP_BYTES}):
                 cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                                            dashboard_address=":0", silence_logs=logging.ERROR))
             client = stack.enter_context(Client(cluster, set_as_default=False))

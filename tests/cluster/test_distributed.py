@@ -403,3 +403,25 @@ def test_local_workers_keep_freed_memory(local_pair: tuple[Executor, list[tuple[
     assert isinstance(ex, DaskExecutor)
     found = ex.client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")
     assert len(found) == 2 and set(found.values()) == {str(MALLOC_TRIM_BYTES)}
+
+
+def test_local_workers_take_large_temporaries_from_the_heap(
+        local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
+    # A trim threshold set at all (as Dask's nannies do) fixes glibc's mmap threshold at 128 KiB: each
+    # 1 MiB temporary is then a fresh mapping whose 256 pages fault in (200 of them: about 51,000
+    # faults).  The local cluster's workers raise the mmap threshold too, so freed blocks are reused.
+    def faults_of_temporaries(count: int, size: int) -> int:
+        """Minor page faults of this process while it allocates and frees ``count`` arrays of ``size`` bytes
+        (a local function: sent to the workers by value)."""
+        import resource
+
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(count):
+            np.ones(size // 8).sum()
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+    ex, _ = local_pair
+    assert isinstance(ex, DaskExecutor)
+    ex.client.run(faults_of_temporaries, 5, 1 << 20)  # the heap grows once
+    faults = ex.client.run(faults_of_temporaries, 200, 1 << 20)
+    assert len(faults) == 2 and all(n < 5000 for n in faults.values()), faults
