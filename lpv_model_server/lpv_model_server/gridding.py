@@ -1028,12 +1028,16 @@ class _Ahead:
     def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
         if any(s not in self.cache for s in asked):
             keys = self._keys(asked)
-            parts = self.executor.parts(len(keys))
+            # Spans dealt out to the parts in turn: a stage's spans grow longer (and dearer: an
+            # admissible span costs its length) from first to last, so consecutive slices would
+            # leave one task with most of the work.
+            n = len(self.executor.parts(len(keys)))
+            groups = [keys[q::n] for q in range(n)]
             how = {} if self.task is _pair_norms else {
                 "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
-            res = self.executor.map(self.task, {"spans": [keys[s] for s in parts]}, stage="grid reduction",
-                                    **how, **self.shared)
-            self.cache = dict(zip(keys, itertools.chain.from_iterable(res), strict=True))
+            res = self.executor.map(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
+            self.cache = {s: pr for group, got in zip(groups, res, strict=True)
+                          for s, pr in zip(group, got, strict=True)}
         return [self.cache[s] for s in asked]
 
     def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
