@@ -557,10 +557,11 @@ def align_modes(models: ModelSet | Sequence[ModalModel], *, metric: Metric = "h2
     edges = pg.edges()
     data = [_mode_data(mm) for mm in modal]
     if distances is None:
-        cols = input_columns(modal[0], inputs)
-        dist = np.stack(executor.map(_distances, {"first": [data[int(i)] for i, _j, _a in edges],
-                                                  "second": [data[int(j)] for _i, j, _a in edges]},
-                                     stage="mode distances", cols=cols, metric=metric, sigma=sig, tol=tol)) \
+        input_columns(modal[0], inputs)  # a bad ``inputs`` is refused here, not in every task
+        # From the modal models themselves: on a cluster they are where their modal forms were computed.
+        dist = np.stack(executor.map(edge_distances, {"first": [modal[int(i)] for i, _j, _a in edges],
+                                                      "second": [modal[int(j)] for _i, j, _a in edges]},
+                                     stage="mode distances", metric=metric, sigma=sig, inputs=inputs, tol=tol)) \
             if len(edges) else np.zeros((0, m, m))
     else:
         dist = np.asarray(distances, dtype=float)
