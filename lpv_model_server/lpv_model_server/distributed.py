@@ -12,7 +12,9 @@ them to every grid point go through an :class:`Executor`:
   worker that computed it and is passed by reference to the tasks that use it later (the client
   gets a copy too: the sequential steps of the build run here).  Models loaded from a model-set
   file that every worker reads too are not scattered: the tasks name the file, its hash and the
-  point (:meth:`DaskExecutor.read_models`).  So each call computes on the same inputs as in
+  point (:meth:`DaskExecutor.read_models`; a task on a worker that cannot read the file is sent
+  again with its models).  The client scatters to and gathers from the workers directly when it
+  reaches them, not through the scheduler.  So each call computes on the same inputs as in
   process, and with the same BLAS the values are bitwise the same.
 
 Faults.  A task whose worker dies is run again by the scheduler.  An input that was only on that
@@ -69,6 +71,26 @@ CHECKED_PACKAGES = (("lpv_model_server", "lpv_model_server"), ("numpy", "numpy")
 
 class ClusterError(LpvError, RuntimeError):
     """The Dask cluster cannot run the build: unreachable, no workers, or workers that differ from the client."""
+
+
+class ModelFileUnreadable(ClusterError):
+    """Raised by a task on a worker that cannot read the model-set file the others read (one that joined
+    after :meth:`DaskExecutor.read_models`): the client then sends that task's models itself.
+
+    Parameters
+    ----------
+    worker : str
+        The worker's address.
+    why : str
+        Why it cannot (a sentence naming the file).
+    """
+
+    def __init__(self, worker: str, why: str) -> None:
+        super().__init__(worker, why)  # the arguments rebuild it where it is unpickled
+        self.worker = worker
+
+    def __str__(self) -> str:
+        return f"worker {self.args[0]} (joined after the build started) {self.args[1]}"
 
 
 def _noop(_stage: str, _done: int, _total: int) -> None:
@@ -193,7 +215,7 @@ def _file_model(path: str, digest: str, point: int) -> StateSpaceModel:
     if isinstance(found, str):
         from distributed import get_worker
 
-        raise ClusterError(f"worker {get_worker().address} (joined after the build started) {found}")
+        raise ModelFileUnreadable(get_worker().address, found)
     return found.models[point]
 
 
@@ -249,14 +271,17 @@ class DaskExecutor(Executor):
         self._files: dict[int, tuple[Any, list[Any]]] = {}
         #: Why the workers do not read the models from the file (:meth:`read_models`), one line per worker.
         self.file_problems: list[str] = []
+        #: Workers that joined later and could not read the file (their tasks got the models from here).
+        self.unreadable: set[str] = set()
 
     def read_models(self, models: ModelSet, path: str) -> bool:
         """Let the workers read ``models`` from the model-set file ``path`` (their ``load_model_set``).
 
         Every worker must read a set with the client's :func:`~.io.model_set_hash` there (checked now,
-        on each worker; a worker that joins later and cannot raises :class:`ClusterError` naming it and
-        the file).  Then a task gets ``(path, hash, point)`` instead of the model; each worker reads the
-        file once.  Returns whether that is so; otherwise the models are scattered from here.
+        on each worker).  Then a task gets ``(path, hash, point)`` instead of the model; each worker reads
+        the file once.  Returns whether that is so; otherwise the models are scattered from here.  A
+        worker that joins later and cannot read the set there raises :class:`ModelFileUnreadable` in its
+        task, and the task is sent again with its models scattered from here (:attr:`unreadable`).
         """
         from .io import model_set_hash
 
@@ -361,15 +386,21 @@ class DaskExecutor(Executor):
                 if isinstance(exc, KilledWorker):
                     raise ClusterError(f"{stage}: task {b} of {len(batches)} was running on workers that died "
                                        f"({exc})") from None
-                raise exc.with_traceback(value[2])  # the function's own exception, as it is
-            # Cancelled: an input of the task was lost with a worker.
-            if attempt >= MAX_RESUBMITS:
-                raise ClusterError(f"{stage}: task {b} of {len(batches)} lost its inputs {attempt + 1} times "
-                                   "(workers leaving the cluster)")
-            lost = [v for v in _objects([calls[n] for n in batches[b]])
-                    if self._is_shared(v) and id(v) not in self._files]
-            for v in lost:
-                self._refs.pop(id(v), None)
+                if not isinstance(exc, ModelFileUnreadable):
+                    raise exc.with_traceback(value[2])  # the function's own exception, as it is
+                # A worker that cannot read the model-set file: this task's models are sent from here
+                # (and every later task's that names them).
+                lost = [v for v in _objects([calls[n] for n in batches[b]]) if self._files.pop(id(v), None)]
+                self.unreadable.add(exc.worker)
+            else:
+                # Cancelled: an input of the task was lost with a worker.
+                if attempt >= MAX_RESUBMITS:
+                    raise ClusterError(f"{stage}: task {b} of {len(batches)} lost its inputs {attempt + 1} times "
+                                       "(workers leaving the cluster)")
+                lost = [v for v in _objects([calls[n] for n in batches[b]])
+                        if self._is_shared(v) and id(v) not in self._files]
+                for v in lost:
+                    self._refs.pop(id(v), None)
             self._share(lost, size)
             pending.add(submit(b, attempt + 1))
             self.resubmitted += 1
@@ -417,6 +448,28 @@ def _check_workers(client: Any, where: str) -> None:
                 for diff in _differences(vers, mine)]
     if problems:
         raise ClusterError(f"{where}: {'; '.join(problems)}; every worker needs the client's versions")
+
+
+def _go_direct(client: Any, timeout: float) -> None:
+    """Let ``client`` scatter to and gather from the workers directly if it reaches every one of them.
+
+    By default a Dask client sends scattered data and fetches results through the scheduler (one
+    more copy of every array, and the scheduler's single event loop in the path), because a client
+    outside the cluster's network may not reach the workers: if it cannot connect to one of them
+    within ``timeout`` seconds, it keeps going through the scheduler.
+    """
+    from distributed.comm import connect
+
+    async def probe(address: str) -> None:
+        comm = await connect(address, timeout=timeout)
+        await comm.close()
+
+    try:
+        for address in client.scheduler_info()["workers"]:
+            client.sync(probe, address)
+    except (OSError, TimeoutError):
+        return
+    client.direct_to_workers = True
 
 
 def _check_address(address: str) -> None:
@@ -499,4 +552,5 @@ def open_executor(*, scheduler: str | None = None, workers: int | None = None, p
                                                            dashboard_address=":0", silence_logs=logging.ERROR))
             client = stack.enter_context(Client(cluster, set_as_default=False))
         _check_workers(client, where)
+        _go_direct(client, timeout)
         yield DaskExecutor(client, progress)

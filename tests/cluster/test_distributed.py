@@ -394,6 +394,35 @@ def test_workers_read_the_models_from_the_file(cluster: Cluster, gtm: tuple[Path
             assert np.array_equal(getattr(b.model, x), getattr(c.model, x))
 
 
+def test_worker_joining_without_the_model_file_gets_the_models(tmp_path: Path) -> None:
+    # The start-up probe sees one worker that reads the model-set file; then the file goes (as on a disk the
+    # next worker does not share), a worker joins and the first leaves.  The newcomer's tasks cannot read
+    # the file: they are sent again with the models scattered from the client, and compute the same bits.
+    from lpv_model_server.modal import modal_form_set
+
+    path = tmp_path / "models.npz"
+    save_model_set(generate_model_set(load_wing("gtm-like"), mach=(0.5, 0.6, 0.7, 0.8)), path)
+    ms = load_model_set(path)
+    ref = _in_process(modal_form_set, ms)
+    cl = _start_scheduler(tmp_path)
+    try:
+        first = cl.add_worker("reads")
+        cl.wait_for_workers(1)
+        with open_executor(scheduler=cl.address) as ex:
+            assert isinstance(ex, DaskExecutor) and ex.read_models(ms, str(path))
+            path.rename(tmp_path / "elsewhere.npz")
+            cl.add_worker("late")
+            cl.wait_for_workers(2)
+            first.terminate()
+            first.wait(timeout=30)
+            got = modal_form_set(ms, executor=ex)
+            assert len(ex.unreadable) == 1 and ex.scattered == len(ms)
+    finally:
+        cl.stop()
+    for a, c in zip(got, ref, strict=True):
+        for x in "abcde":
+            assert np.array_equal(getattr(a.model, x), getattr(c.model, x))
+
 def test_local_workers_keep_freed_memory(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
     # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536, which made the search's span profiles
     # 3 to 4 times slower than in process (page faults on every large temporary); a local cluster raises it.
