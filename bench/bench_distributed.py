@@ -26,10 +26,17 @@ scattered from the client, the speed-up, and an Amdahl projection from these fig
 with ``K(N)`` the number of tasks on ``N`` workers (each map of ``L`` units cut into batches of
 ``ceil(L / (4 N))``; the search's stages as measured) and ``o`` the measured overhead per task
 (the scheduler handles tasks one after another, so ``K o`` does not shrink with ``N``; transfers
-are not modelled).  ``T(2)`` is printed next to the measured two-worker time.
+are not modelled).  ``T(2)`` is printed next to the measured two-worker time.  The machine is
+shared, so the same projection is printed from CPU seconds too (the client's CPU outside maps, the
+workers' CPU during the maps, against the in-process CPU): what the figures would be without other
+load.  Also printed: CPU seconds per stage and task kind, the client's peak RSS after each stage,
+and the load average before and after each run.
+
+The default criterion is ``interpolation`` (the whole run takes about 2 minutes);
+``--criterion optimal`` at p = 1000 takes several minutes in process alone.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_distributed.py [--p 1000] [--workers 2] [--noop 2000]
-     [--criterion optimal] [--n 42]
+     [--criterion interpolation] [--n 42]
 """
 
 from __future__ import annotations
@@ -63,12 +70,15 @@ PROJECT = (8, 32, 128)
 
 
 class Timed:
-    """An executor that records each ``map``: its task kind, units (calls; spans of the search), tasks, wall time."""
+    """An executor that records each ``map``: its task kind, units (calls; spans of the search), tasks, wall time,
+    and CPU seconds (of this process in process; of all the workers on a cluster)."""
 
     def __init__(self, inner: Executor) -> None:
         self.inner = inner
         self.remote = inner.remote
-        self.maps: list[tuple[str, int, int, float]] = []
+        self.maps: list[tuple[str, int, int, float, float, float]] = []
+        client = getattr(inner, "client", None)
+        self.cpu: Callable[[], float] = (lambda: sum(client.run(_cpu_seconds).values())) if client else _cpu_seconds
 
     def parts(self, total: int) -> list[slice]:
         return self.inner.parts(total)
@@ -78,11 +88,21 @@ class Timed:
 
     def map(self, fn: Callable[..., Any], over: Mapping[str, Sequence[Any]], *, stage: str,
             **constants: Any) -> list[Any]:
+        before = getattr(self.inner, "submitted", 0)
+        c0, own0 = self.cpu(), _cpu_seconds()
         t0 = time.perf_counter()
         out = self.inner.map(fn, over, stage=stage, **constants)
+        wall, own = time.perf_counter() - t0, _cpu_seconds() - own0
         units = sum(len(part) for part in over["spans"]) if "spans" in over else len(out)
-        self.maps.append((fn.__name__, units, len(out), time.perf_counter() - t0))
+        tasks = getattr(self.inner, "submitted", 0) - before  # 0 in process: calls, no tasks
+        self.maps.append((fn.__name__, units, tasks, wall, self.cpu() - c0, own))
         return out
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process so far (run on every worker)."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
 
 
 def _noop(x: int) -> int:
@@ -96,10 +116,12 @@ def run_build(p: int, n: int, criterion: str, ex: Executor, folder: Path) -> dic
 
     def step(name: str, fn: Callable[[], Any]) -> Any:
         before = len(timed.maps)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_seconds()
         out = fn()
-        prev = steps.get(name, {"wall": 0.0, "maps": []})
-        steps[name] = {"wall": prev["wall"] + time.perf_counter() - t0, "maps": prev["maps"] + timed.maps[before:]}
+        prev = steps.get(name, {"wall": 0.0, "cpu": 0.0, "maps": []})
+        steps[name] = {"wall": prev["wall"] + time.perf_counter() - t0, "cpu": prev["cpu"] + _cpu_seconds() - c0,
+                       "maps": prev["maps"] + timed.maps[before:],
+                       "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
         return out
 
     cfg = load_wing("gtm-like")
@@ -124,6 +146,7 @@ def run_build(p: int, n: int, criterion: str, ex: Executor, folder: Path) -> dic
 
 
 def child(mode: str, p: int, n: int, criterion: str, workers: int, noop: int) -> dict[str, Any]:
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         if mode == "in-process":
             out = run_build(p, n, criterion, Executor(), Path(tmp))
@@ -133,8 +156,12 @@ def child(mode: str, p: int, n: int, criterion: str, workers: int, noop: int) ->
                 from distributed import get_task_stream
 
                 start = time.perf_counter() - t0
+                cpu0 = ex.client.run(_cpu_seconds)
                 with get_task_stream(client=ex.client) as stream:
                     out = run_build(p, n, criterion, ex, Path(tmp))
+                cpu1 = ex.client.run(_cpu_seconds)
+                out["worker_cpu"] = sum(cpu1[w] - cpu0[w] for w in cpu1 if w in cpu0)
+                out["direct"] = bool(ex.client.direct_to_workers)
                 # Worker compute seconds per task kind (the key is "<function>-<tag>-<batch>-<attempt>").
                 busy: dict[str, float] = {}
                 for task in stream.data:
@@ -149,7 +176,7 @@ def child(mode: str, p: int, n: int, criterion: str, workers: int, noop: int) ->
                 out["overhead"] = (time.perf_counter() - t1) / noop
             out["cluster_start"] = start
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    out["load"] = os.getloadavg()[0]
+    out["load"] = (load, os.getloadavg()[0])
     return out
 
 
@@ -161,17 +188,18 @@ def _spawn(mode: str, args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _split(result: dict[str, Any]) -> tuple[dict[str, tuple[float, float]], dict[str, list[float]]]:
-    """Per step (total, map seconds); per task kind [units, tasks, map wall seconds]."""
+    """Per step (total, map seconds); per task kind [units, tasks, map wall seconds, map CPU seconds]."""
     per_step: dict[str, tuple[float, float]] = {}
     kinds: dict[str, list[float]] = {}
     for name in STEPS:
         s = result["steps"][name]
-        per_step[name] = (s["wall"], sum(t for *_, t in s["maps"]))
-        for kind, units, ntasks, t in s["maps"]:
-            row = kinds.setdefault(kind, [0, 0, 0.0])
+        per_step[name] = (s["wall"], sum(t for *_, t, _, _ in s["maps"]))
+        for kind, units, ntasks, t, cpu, _ in s["maps"]:
+            row = kinds.setdefault(kind, [0, 0, 0.0, 0.0])
             row[0] += units
             row[1] += ntasks
             row[2] += t
+            row[3] += cpu
     return per_step, kinds
 
 
@@ -180,50 +208,76 @@ def report(local: dict[str, Any], dist: dict[str, Any], workers: int) -> None:
     same_id = local["grid_id"] == dist["grid_id"]
     ls, lk = _split(local)
     ds, dk = _split(dist)
-    print(f"{'stage':<16}{'in-process s':>14}{'of it maps s':>14}{'workers s':>11}{'of it maps s':>14}")
+    lsteps, dsteps = local["steps"], dist["steps"]
+    print(f"{'':<16}{'---------- in process ----------':>34}{'------------- --workers ' + str(workers):>38}"
+          f"{' -------------':<14}")
+    print(f"{'stage':<16}{'wall s':>10}{'cpu s':>9}{'peak MB':>9}{'':>6}{'wall s':>10}{'in tasks s':>12}"
+          f"{'client cpu s':>14}{'peak MB':>9}")
     for name in STEPS:
-        print(f"{name:<16}{ls[name][0]:>14.2f}{ls[name][1]:>14.2f}{ds[name][0]:>11.2f}{ds[name][1]:>14.2f}")
+        print(f"{name:<16}{ls[name][0]:>10.2f}{lsteps[name]['cpu']:>9.2f}{lsteps[name]['rss_mb']:>9.0f}{'':>6}"
+              f"{ds[name][0]:>10.2f}{ds[name][1]:>12.2f}{dsteps[name]['cpu']:>14.2f}{dsteps[name]['rss_mb']:>9.0f}")
     t_local = sum(v[0] for v in ls.values())
     t_dist = sum(v[0] for v in ds.values())
+    cpu_local = sum(v["cpu"] for v in lsteps.values())
+    cpu_client = sum(v["cpu"] for v in dsteps.values())
     serial_local = t_local - sum(v[1] for v in ls.values())
     serial = t_dist - sum(v[1] for v in ds.values())  # the client's own work in the run on workers
+    print(f"{'total':<16}{t_local:>10.2f}{cpu_local:>9.2f}{local['peak_rss_mb']:>9.0f}{'':>6}{t_dist:>10.2f}"
+          f"{t_dist - serial:>12.2f}{cpu_client:>14.2f}{dist['peak_rss_mb']:>9.0f}")
     busy = dist["busy"]
     w = sum(busy.values())  # worker compute seconds
-    print(f"{'total':<16}{t_local:>14.2f}{t_local - serial_local:>14.2f}{t_dist:>11.2f}{t_dist - serial:>14.2f}")
-    print(f"\n{'task kind':<18}{'units':>8}{'tasks':>7}{'in-process s':>14}{'workers wall s':>16}{'compute s':>11}"
-          f"{'compute ms/unit':>17}{'ms/task':>9}")
-    for kind, (units, ntasks, t) in dk.items():
-        here = f"{lk[kind][2]:.2f}" if kind in lk else "(client)"
-        print(f"{kind:<18}{units:>8}{ntasks:>7}{here:>14}{t:>16.2f}{busy.get(kind, 0.0):>11.2f}"
-              f"{1e3 * busy.get(kind, 0.0) / units:>17.3f}{1e3 * busy.get(kind, 0.0) / ntasks:>9.1f}")
-    print("(units: calls, or spans / pairs of the grid-reduction search, which runs on the client in process)")
-    lengths = [units for name in STEPS for _, units, _, _ in dist["steps"][name]["maps"]]
+    print(f"\n{'task kind':<16}{'units':>7}{'tasks':>6}{'in-process':>11}{'cpu s':>7}{'workers':>9}{'compute s':>10}"
+          f"{'ms/unit':>8}{'ms/task':>8}{'worker cpu s':>13}")
+    for kind, (units, ntasks, t, cpu) in dk.items():
+        here = f"{lk[kind][2]:>11.2f}{lk[kind][3]:>7.2f}" if kind in lk else f"{'(client)':>11}{'':>7}"
+        c = busy.get(kind, 0.0)
+        print(f"{kind:<16}{units:>7}{ntasks:>6}{here}{t:>9.2f}{c:>10.2f}{1e3 * c / units:>8.2f}"
+              f"{1e3 * c / max(ntasks, 1):>8.1f}{cpu:>13.2f}")
+    print("(units: calls, or spans / pairs of the grid-reduction search, which runs on the client in process; "
+          "seconds of wall time unless cpu; compute: the workers' seconds in the tasks, from Dask's task stream; "
+          "worker cpu: the CPU seconds of all workers during the maps)")
+    lengths = [units for name in STEPS for _, units, *_ in dsteps[name]["maps"]]
     o = dist["overhead"]
+    k = sum(int(row[1]) for row in dk.values())
 
     def tasks(n: int) -> int:
         """Tasks of the build on n workers: each map of L units cut into ceil(L / ceil(L / (4 n))) tasks."""
         return sum(-(-length // -(-length // (TASKS_PER_WORKER * n))) for length in lengths)
 
-    k = tasks(workers)
-    print(f"\nserial fraction of the run on workers s = S / (S + W) = {serial:.2f} / ({serial:.2f} + {w:.2f}) = "
-          f"{serial / (serial + w):.3f} (S: the client's own seconds, W: the workers' compute seconds); "
-          f"in process the client-only part is {serial_local:.2f} / {t_local:.2f} = {serial_local / t_local:.3f}")
+    print(f"\nwhere the time goes on {workers} workers: the client's own work (outside maps) S = {serial:.2f} s; in "
+          f"maps {t_dist - serial:.2f} s wall for W = {w:.2f} s of task compute ({w / workers:.2f} s per worker), "
+          f"the rest ({t_dist - serial - w / workers:.2f} s) waiting: imbalance, scheduling, transfers")
+    print(f"CPU: in process {cpu_local:.2f} s; on workers the client {cpu_client:.2f} s (its scheduler included) and "
+          f"the workers {dist['worker_cpu']:.2f} s ({dist['worker_cpu'] - w:.2f} s outside task compute), "
+          f"{(cpu_client + dist['worker_cpu']) / cpu_local:.2f} times the in-process CPU")
+    print(f"serial fraction of the run on workers s = S / (S + W) = {serial:.2f} / ({serial:.2f} + {w:.2f}) = "
+          f"{serial / (serial + w):.3f}; in process the client-only part (no maps there) is {serial_local:.2f} / "
+          f"{t_local:.2f} = {serial_local / t_local:.3f}")
     print(f"tasks K = {k} on {workers} workers ({sum(lengths)} units); scheduler overhead o = {1e3 * o:.3f} ms per "
-          f"task (no-op map on the same cluster); {dist['scattered']} objects scattered from the client")
-    print(f"machine load average (1 min) after each run: in-process {local['load']:.1f}, workers {dist['load']:.1f} "
-          f"on {os.cpu_count()} cores")
+          f"task (no-op map on the same cluster); {dist['scattered']} objects scattered from the client "
+          f"(directly to the workers: {dist['direct']})")
+    print(f"machine load average (1 min) before / after each run: in-process {local['load'][0]:.1f} / "
+          f"{local['load'][1]:.1f}, workers {dist['load'][0]:.1f} / {dist['load'][1]:.1f} on {os.cpu_count()} cores")
     print(f"cluster start-up {dist['cluster_start']:.2f} s (not in the totals); client peak RSS: in-process "
           f"{local['peak_rss_mb']:.0f} MB, workers {dist['peak_rss_mb']:.0f} MB; same grid id: {same_id}")
     print(f"speed-up in-process / {workers} workers: {t_local / t_dist:.2f}x")
-    print(f"\nT(N) = S + W / N + K(N) o{'':>6}{'workers N':>10}{'tasks K':>9}{'T(N) s':>10}{'speed-up':>10}")
+    # The same model from CPU seconds (what the run would take without other load on the machine): the
+    # client's CPU outside maps, the workers' CPU in maps, against the in-process CPU.
+    s_cpu = cpu_client - sum(m[5] for name in STEPS for m in dsteps[name]["maps"])
+    w_cpu = sum(m[4] for name in STEPS for m in dsteps[name]["maps"])
+    print(f"\nT(N) = S + W / N + K(N) o{'':>6}{'workers N':>10}{'tasks K':>9}{'T(N) s':>10}{'speed-up':>10}"
+          f"{'from CPU s':>12}{'speed-up':>10}")
 
-    def model(n: int) -> float:
-        return serial + w / n + tasks(n) * o
+    def model(n: int, serial: float, work: float) -> float:
+        return serial + work / n + tasks(n) * o
 
-    print(f"{'':>30}{workers:>10}{k:>9}{model(workers):>10.2f}{t_local / model(workers):>10.2f}   "
-          f"(measured {t_dist:.2f} s)")
-    for n in PROJECT:
-        print(f"{'':>30}{n:>10}{tasks(n):>9}{model(n):>10.2f}{t_local / model(n):>10.2f}")
+    for n in (workers, *PROJECT):
+        wall, cpu = model(n, serial, w), model(n, s_cpu, w_cpu)
+        print(f"{'':>30}{n:>10}{tasks(n):>9}{wall:>10.2f}{t_local / wall:>10.2f}{cpu:>12.2f}{cpu_local / cpu:>10.2f}"
+              + (f"   (measured {t_dist:.2f} s)" if n == workers else ""))
+    print(f"(wall: S = {serial:.2f} s, W = {w:.2f} s, against the in-process {t_local:.2f} s; from CPU: S = "
+          f"{s_cpu:.2f} s of the client outside maps, W = {w_cpu:.2f} s of the workers in maps, against the "
+          f"in-process {cpu_local:.2f} s)")
 
 
 def main() -> None:
@@ -232,7 +286,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=42, help="states n = 2 + 2 m (m structural modes)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--noop", type=int, default=2000)
-    ap.add_argument("--criterion", choices=["agssd", "interpolation", "optimal"], default="optimal")
+    ap.add_argument("--criterion", choices=["agssd", "interpolation", "optimal"], default="interpolation")
     ap.add_argument("--child", choices=["in-process", "workers"], help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:

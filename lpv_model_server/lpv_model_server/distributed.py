@@ -261,7 +261,9 @@ class DaskExecutor(Executor):
         # its id stays unique while the executor lives.
         self._refs: dict[int, tuple[Any, Any, int]] = {}
         self._constants: dict[int, tuple[Any, Any]] = {}
-        #: Tasks submitted again because their inputs were lost with a worker.
+        #: Tasks submitted (one per batch of calls), and of them those submitted again because their
+        #: inputs were lost with a worker or their worker could not read the model-set file.
+        self.submitted = 0
         self.resubmitted = 0
         #: Argument objects scattered from the client (not read by the workers from a file).
         self.scattered = 0
@@ -363,6 +365,7 @@ class DaskExecutor(Executor):
             fut = self.client.submit(_run_batch, fn, encoded, consts, self._versions, key=f"{tag}-{b}-{attempt}",
                                      pure=False)
             index[fut.key] = (b, attempt)
+            self.submitted += 1
             return fut
 
         with self.client.as_current():
