@@ -978,7 +978,7 @@ class _Ahead:
     delta : float
         The criterion's bound.
     executor : Executor
-        Where the stages run (``executor.parts`` cuts a stage into tasks).
+        Where the stages run (a stage is dealt out to as many tasks as ``executor.parts`` gives parts).
     p : int
         Number of indices on the axis.
     plan : {"all-before", "extend"}
