@@ -12,7 +12,9 @@ them to every grid point go through an :class:`Executor`:
   worker that computed it and is passed by reference to the tasks that use it later (the client
   gets a copy too: the sequential steps of the build run here).  Models loaded from a model-set
   file that every worker reads too are not scattered: the tasks name the file, its hash and the
-  point (:meth:`DaskExecutor.read_models`).  So each call computes on the same inputs as in
+  point (:meth:`DaskExecutor.read_models`; a task on a worker that cannot read the file is sent
+  again with its models).  The client scatters to and gathers from the workers directly when it
+  reaches them, not through the scheduler.  So each call computes on the same inputs as in
   process, and with the same BLAS the values are bitwise the same.
 
 Faults.  A task whose worker dies is run again by the scheduler.  An input that was only on that
@@ -57,6 +59,8 @@ CONNECT_TIMEOUT_S = 10.0
 TASKS_PER_WORKER = 4
 #: MALLOC_TRIM_THRESHOLD_ of the workers of a local cluster (bytes; see :func:`open_executor`).
 MALLOC_TRIM_BYTES = 1 << 27
+#: MALLOC_MMAP_THRESHOLD_ of the workers of a local cluster (bytes): glibc's largest (32 MiB on 64 bits).
+MALLOC_MMAP_BYTES = 1 << 25
 #: How many times a task whose inputs were lost with a dead worker is resubmitted.
 MAX_RESUBMITS = 3
 #: The distributions a worker must have in the client's versions (import name, distribution name).
@@ -67,6 +71,26 @@ CHECKED_PACKAGES = (("lpv_model_server", "lpv_model_server"), ("numpy", "numpy")
 
 class ClusterError(LpvError, RuntimeError):
     """The Dask cluster cannot run the build: unreachable, no workers, or workers that differ from the client."""
+
+
+class ModelFileUnreadable(ClusterError):
+    """Raised by a task on a worker that cannot read the model-set file the others read (one that joined
+    after :meth:`DaskExecutor.read_models`): the client then sends that task's models itself.
+
+    Parameters
+    ----------
+    worker : str
+        The worker's address.
+    why : str
+        Why it cannot (a sentence naming the file).
+    """
+
+    def __init__(self, worker: str, why: str) -> None:
+        super().__init__(worker, why)  # the arguments rebuild it where it is unpickled
+        self.worker = worker
+
+    def __str__(self) -> str:
+        return f"worker {self.args[0]} (joined after the build started) {self.args[1]}"
 
 
 def _noop(_stage: str, _done: int, _total: int) -> None:
@@ -191,7 +215,7 @@ def _file_model(path: str, digest: str, point: int) -> StateSpaceModel:
     if isinstance(found, str):
         from distributed import get_worker
 
-        raise ClusterError(f"worker {get_worker().address} (joined after the build started) {found}")
+        raise ModelFileUnreadable(get_worker().address, found)
     return found.models[point]
 
 
@@ -237,7 +261,9 @@ class DaskExecutor(Executor):
         # its id stays unique while the executor lives.
         self._refs: dict[int, tuple[Any, Any, int]] = {}
         self._constants: dict[int, tuple[Any, Any]] = {}
-        #: Tasks submitted again because their inputs were lost with a worker.
+        #: Tasks submitted (one per batch of calls), and of them those submitted again because their
+        #: inputs were lost with a worker or their worker could not read the model-set file.
+        self.submitted = 0
         self.resubmitted = 0
         #: Argument objects scattered from the client (not read by the workers from a file).
         self.scattered = 0
@@ -247,14 +273,17 @@ class DaskExecutor(Executor):
         self._files: dict[int, tuple[Any, list[Any]]] = {}
         #: Why the workers do not read the models from the file (:meth:`read_models`), one line per worker.
         self.file_problems: list[str] = []
+        #: Workers that joined later and could not read the file (their tasks got the models from here).
+        self.unreadable: set[str] = set()
 
     def read_models(self, models: ModelSet, path: str) -> bool:
         """Let the workers read ``models`` from the model-set file ``path`` (their ``load_model_set``).
 
         Every worker must read a set with the client's :func:`~.io.model_set_hash` there (checked now,
-        on each worker; a worker that joins later and cannot raises :class:`ClusterError` naming it and
-        the file).  Then a task gets ``(path, hash, point)`` instead of the model; each worker reads the
-        file once.  Returns whether that is so; otherwise the models are scattered from here.
+        on each worker).  Then a task gets ``(path, hash, point)`` instead of the model; each worker reads
+        the file once.  Returns whether that is so; otherwise the models are scattered from here.  A
+        worker that joins later and cannot read the set there raises :class:`ModelFileUnreadable` in its
+        task, and the task is sent again with its models scattered from here (:attr:`unreadable`).
         """
         from .io import model_set_hash
 
@@ -336,6 +365,7 @@ class DaskExecutor(Executor):
             fut = self.client.submit(_run_batch, fn, encoded, consts, self._versions, key=f"{tag}-{b}-{attempt}",
                                      pure=False)
             index[fut.key] = (b, attempt)
+            self.submitted += 1
             return fut
 
         with self.client.as_current():
@@ -359,15 +389,21 @@ class DaskExecutor(Executor):
                 if isinstance(exc, KilledWorker):
                     raise ClusterError(f"{stage}: task {b} of {len(batches)} was running on workers that died "
                                        f"({exc})") from None
-                raise exc.with_traceback(value[2])  # the function's own exception, as it is
-            # Cancelled: an input of the task was lost with a worker.
-            if attempt >= MAX_RESUBMITS:
-                raise ClusterError(f"{stage}: task {b} of {len(batches)} lost its inputs {attempt + 1} times "
-                                   "(workers leaving the cluster)")
-            lost = [v for v in _objects([calls[n] for n in batches[b]])
-                    if self._is_shared(v) and id(v) not in self._files]
-            for v in lost:
-                self._refs.pop(id(v), None)
+                if not isinstance(exc, ModelFileUnreadable):
+                    raise exc.with_traceback(value[2])  # the function's own exception, as it is
+                # A worker that cannot read the model-set file: this task's models are sent from here
+                # (and every later task's that names them).
+                lost = [v for v in _objects([calls[n] for n in batches[b]]) if self._files.pop(id(v), None)]
+                self.unreadable.add(exc.worker)
+            else:
+                # Cancelled: an input of the task was lost with a worker.
+                if attempt >= MAX_RESUBMITS:
+                    raise ClusterError(f"{stage}: task {b} of {len(batches)} lost its inputs {attempt + 1} times "
+                                       "(workers leaving the cluster)")
+                lost = [v for v in _objects([calls[n] for n in batches[b]])
+                        if self._is_shared(v) and id(v) not in self._files]
+                for v in lost:
+                    self._refs.pop(id(v), None)
             self._share(lost, size)
             pending.add(submit(b, attempt + 1))
             self.resubmitted += 1
@@ -415,6 +451,28 @@ def _check_workers(client: Any, where: str) -> None:
                 for diff in _differences(vers, mine)]
     if problems:
         raise ClusterError(f"{where}: {'; '.join(problems)}; every worker needs the client's versions")
+
+
+def _go_direct(client: Any, timeout: float) -> None:
+    """Let ``client`` scatter to and gather from the workers directly if it reaches every one of them.
+
+    By default a Dask client sends scattered data and fetches results through the scheduler (one
+    more copy of every array, and the scheduler's single event loop in the path), because a client
+    outside the cluster's network may not reach the workers: if it cannot connect to one of them
+    within ``timeout`` seconds, it keeps going through the scheduler.
+    """
+    from distributed.comm import connect
+
+    async def probe(address: str) -> None:
+        comm = await connect(address, timeout=timeout)
+        await comm.close()
+
+    try:
+        for address in client.scheduler_info()["workers"]:
+            client.sync(probe, address)
+    except (OSError, TimeoutError):
+        return
+    client.direct_to_workers = True
 
 
 def _check_address(address: str) -> None:
@@ -485,11 +543,17 @@ def open_executor(*, scheduler: str | None = None, workers: int | None = None, p
 
             where = f"local Dask cluster of {workers} workers"
             # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536: glibc then returns every
-            # freed block above 64 KiB to the system, and the search's MB-sized temporaries cost page
-            # faults each time (measured: span profiles 3 to 4 times slower than in process).
-            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": MALLOC_TRIM_BYTES}):
+            # freed block above 64 KiB to the system.  And a trim threshold set at all fixes glibc's mmap
+            # threshold at 128 KiB (otherwise it grows to the largest block freed, up to 32 MiB, as in
+            # this process), so every larger temporary is a fresh mapping that page-faults in.  The
+            # search's MB-sized temporaries made span profiles 3 to 5 times slower on a worker than in
+            # process (about 10^6 minor faults for 40 spans); with both thresholds raised they are not.
+            environ = "distributed.nanny.pre-spawn-environ."
+            with dask.config.set({f"{environ}MALLOC_TRIM_THRESHOLD_": MALLOC_TRIM_BYTES,
+                                  f"{environ}MALLOC_MMAP_THRESHOLD_": MALLOC_MMAP_BYTES}):
                 cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                                            dashboard_address=":0", silence_logs=logging.ERROR))
             client = stack.enter_context(Client(cluster, set_as_default=False))
         _check_workers(client, where)
+        _go_direct(client, timeout)
         yield DaskExecutor(client, progress)

@@ -394,6 +394,35 @@ def test_workers_read_the_models_from_the_file(cluster: Cluster, gtm: tuple[Path
             assert np.array_equal(getattr(b.model, x), getattr(c.model, x))
 
 
+def test_worker_joining_without_the_model_file_gets_the_models(tmp_path: Path) -> None:
+    # The start-up probe sees one worker that reads the model-set file; then the file goes (as on a disk the
+    # next worker does not share), a worker joins and the first leaves.  The newcomer's tasks cannot read
+    # the file: they are sent again with the models scattered from the client, and compute the same bits.
+    from lpv_model_server.modal import modal_form_set
+
+    path = tmp_path / "models.npz"
+    save_model_set(generate_model_set(load_wing("gtm-like"), mach=(0.5, 0.6, 0.7, 0.8)), path)
+    ms = load_model_set(path)
+    ref = _in_process(modal_form_set, ms)
+    cl = _start_scheduler(tmp_path)
+    try:
+        first = cl.add_worker("reads")
+        cl.wait_for_workers(1)
+        with open_executor(scheduler=cl.address) as ex:
+            assert isinstance(ex, DaskExecutor) and ex.read_models(ms, str(path))
+            path.rename(tmp_path / "elsewhere.npz")
+            cl.add_worker("late")
+            cl.wait_for_workers(2)
+            first.terminate()
+            first.wait(timeout=30)
+            got = modal_form_set(ms, executor=ex)
+            assert len(ex.unreadable) == 1 and ex.scattered == len(ms)
+    finally:
+        cl.stop()
+    for a, c in zip(got, ref, strict=True):
+        for x in "abcde":
+            assert np.array_equal(getattr(a.model, x), getattr(c.model, x))
+
 def test_local_workers_keep_freed_memory(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
     # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536, which made the search's span profiles
     # 3 to 4 times slower than in process (page faults on every large temporary); a local cluster raises it.
@@ -403,3 +432,25 @@ def test_local_workers_keep_freed_memory(local_pair: tuple[Executor, list[tuple[
     assert isinstance(ex, DaskExecutor)
     found = ex.client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")
     assert len(found) == 2 and set(found.values()) == {str(MALLOC_TRIM_BYTES)}
+
+
+def test_local_workers_take_large_temporaries_from_the_heap(
+        local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
+    # A trim threshold set at all (as Dask's nannies do) fixes glibc's mmap threshold at 128 KiB: each
+    # 1 MiB temporary is then a fresh mapping whose 256 pages fault in (200 of them: about 51,000
+    # faults).  The local cluster's workers raise the mmap threshold too, so freed blocks are reused.
+    def faults_of_temporaries(count: int, size: int) -> int:
+        """Minor page faults of this process while it allocates and frees ``count`` arrays of ``size`` bytes
+        (a local function: sent to the workers by value)."""
+        import resource
+
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(count):
+            np.ones(size // 8).sum()
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+    ex, _ = local_pair
+    assert isinstance(ex, DaskExecutor)
+    ex.client.run(faults_of_temporaries, 5, 1 << 20)  # the heap grows once
+    faults = ex.client.run(faults_of_temporaries, 200, 1 << 20)
+    assert len(faults) == 2 and all(n < 5000 for n in faults.values()), faults
