@@ -104,6 +104,7 @@ NODE_QOS_DEPTH = 10  # the node's qos_depth default; the echo uses the same
 INSTRUMENT_DEPTH = 1000  # publisher and subscriber of the benchmark: deep enough never to drop
 STARTUP_TIMEOUT = 60.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+RESPONSE_KEY = "wing-tip response (its own thread)"
 
 
 # --- helper processes -----------------------------------------------------------------------------
@@ -481,7 +482,7 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    from lpv_model_server.ros.node import ModelServerNode, _start
+    from lpv_model_server.ros.node import ModelServerNode, _build_response, _ResponseJob, _start
     from lpv_model_server.serving import mode_summary
 
     ctx = Context()
@@ -525,20 +526,25 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
             t0 = pc()
             node._on_mach_raw(inputs[i])
             out["callback, 10 ms idle before each"][i] = pc() - t0
-        # The node's timers share its one thread with the Mach callback: an input that arrives while one
-        # runs waits for it.  Each timer callback timed as the executor would call it (the response timer
-        # with a new input pending, as under continuous input).
+        # The node's timers share its one thread with the input callbacks: an input that arrives while one
+        # runs waits for it.  Each timer callback timed as the executor would call it (with no response
+        # submitted meanwhile); the wing-tip response, which the node computes in a thread of its own
+        # (off the input path), timed on its own.
+        node.response_pending = True
         reps = max(1, n // 20)
         for timer in node.timers:
-            one_shot = timer is node.response_timer
-            period = "one-shot after an input" if one_shot else f"{1e9 / timer.timer_period_ns:g} Hz"
-            key = f"timer {timer.callback.__name__} ({period})"
+            key = f"timer {timer.callback.__name__} ({1e9 / timer.timer_period_ns:g} Hz)"
             out[key] = np.empty(reps)
             for i in range(reps):
-                node.response_dirty = True
                 t0 = pc()
                 timer.callback()
                 out[key][i] = pc() - t0
+        job = _ResponseJob(node.response_epoch, node.serving, served.scheduled, 0, "gust", 2.0, 0.01)
+        out[RESPONSE_KEY] = np.empty(reps)
+        for i in range(reps):
+            t0 = pc()
+            _build_response(job)
+            out[RESPONSE_KEY][i] = pc() - t0
         return {k: v * 1e-6 for k, v in out.items()}
     finally:
         node.destroy_node()
@@ -624,7 +630,7 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
                        ("encode", "ModelSerializer.encode"), ("compute", "compute = sum of the three"),
                        ("callback", "node._on_mach_raw (whole callback)"),
                        ("callback, 10 ms idle before each", "  the same, 10 ms idle before each"),
-                       *((k, k) for k in comp if k.startswith("timer "))):
+                       *((k, k) for k in comp if k.startswith("timer ")), (RESPONSE_KEY, RESPONSE_KEY)):
         print(f"  {label:34} p50 {np.median(comp[key]):7.4f}   p99 {np.percentile(comp[key], 99):7.4f}")
     held_1k = {t: next((p for p in sweep[t] if p.rate == 1000), None) for t in sweep}
     if any(p is not None for p in held_1k.values()):

@@ -22,7 +22,7 @@ import struct
 import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,6 +51,7 @@ from std_msgs.msg import Float64
 from lpv_msgs.srv import GetModel, LoadGrid
 
 from ..errors import LpvError
+from ..schedule import ScheduledModel
 from ..serving import (
     STATUS_HELD,
     Health,
@@ -78,6 +79,9 @@ _NS = 1_000_000_000
 _STATUS_NAMES = ("OK", "CLAMPED", "HELD")
 #: Most inputs taken from the reader's queue in one callback (a flood never starves the executor).
 _DRAIN_LIMIT = 10_000
+#: The interpreter's thread switch interval in the node's process (s; CPython's default is 5 ms):
+#: how long an input may wait for the GIL while the response thread computes.
+_SWITCH_INTERVAL = 0.0002
 
 
 def _desc(text: str, *, lo: float | None = None, hi: float | None = None, integer: bool = False,
@@ -98,6 +102,104 @@ class _Serving:
     loaded: LoadedGrid
     server: ModelServer
     wire: ModelSerializer | None
+
+
+@dataclass(frozen=True)
+class _ResponseJob:
+    """One wing-tip response to compute: the model, its grid and its stamp, and the settings.
+
+    ``epoch`` is the node's response epoch when the job was made: a deactivation or a grid swap
+    starts a new one, and a response finished for an older epoch is dropped, never published.
+    """
+
+    epoch: int
+    serving: _Serving
+    scheduled: ScheduledModel
+    stamp_ns: int
+    excitation: str
+    horizon: float
+    dt: float
+
+
+def _build_response(job: _ResponseJob) -> Any:
+    """The WingTipResponse message of a job (a pure function of it: runs in the response thread).
+
+    Raises
+    ------
+    ValueError, LpvError
+        When the response cannot be computed or is not finite (the node reports it).
+    """
+    resp = tip_response(job.scheduled, excitation=job.excitation,  # type: ignore[arg-type]
+                        horizon=job.horizon, dt=job.dt)
+    loaded = job.serving.loaded
+    msg = response_to_msg(resp, point=job.scheduled.point, excitation=job.excitation, dt=job.dt,
+                          stations=loaded.stations, parameter_names=loaded.grid.parameter_names)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(job.stamp_ns, _NS)
+    return msg
+
+
+class _ResponseWorker:
+    """Computes wing-tip responses in a thread of its own, off the input path.
+
+    The input path submits a :class:`_ResponseJob` (a snapshot: one grid, one model, one stamp)
+    with a delay; the thread waits out the delay, builds the message with ``build`` and calls
+    ``ready`` (a guard condition's trigger): the executor thread then takes the result with
+    :meth:`take` and publishes it, so publications, grid swaps and lifecycle transitions all
+    happen in one thread.  A job submitted while another waits replaces it; one result is kept
+    (the newest).  The response is about 1 ms of Python (NumPy and SciPy calls on small arrays):
+    it holds the GIL, and :func:`main` shortens the interpreter's switch interval so that an input
+    arriving meanwhile waits for it at most that long.
+    """
+
+    def __init__(self, build: Callable[[_ResponseJob], Any], ready: Callable[[], None]) -> None:
+        self._build, self._ready = build, ready
+        self._cond = threading.Condition()
+        self._job: _ResponseJob | None = None
+        self._due = 0.0
+        self._result: tuple[_ResponseJob, Any, str] | None = None
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name="lpv-responses", daemon=True)
+        self._thread.start()
+
+    def submit(self, job: _ResponseJob, delay: float) -> None:
+        """Compute ``job`` in ``delay`` seconds (monotonic clock)."""
+        with self._cond:
+            self._job, self._due = job, time.monotonic() + delay
+            self._cond.notify()
+
+    def take(self) -> tuple[_ResponseJob, Any, str] | None:
+        """The newest finished response (job, message or None, error message), once."""
+        with self._cond:
+            result, self._result = self._result, None
+        return result
+
+    def stop(self) -> None:
+        """End the thread (a response in progress is finished first, then dropped)."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify()
+        self._thread.join()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._stopping and (self._job is None or time.monotonic() < self._due):
+                    self._cond.wait(None if self._job is None else max(0.0, self._due - time.monotonic()))
+                if self._stopping or self._job is None:
+                    return
+                job, self._job = self._job, None
+            try:
+                result: tuple[_ResponseJob, Any, str] = (job, self._build(job), "")
+            except Exception as exc:  # reported by the node, as a failed publication
+                result = (job, None, str(exc))
+            with self._cond:
+                if self._stopping:
+                    return
+                self._result = result
+            try:
+                self._ready()
+            except Exception:  # the guard condition's context is shut down: the node is ending
+                return
 
 
 class ModelServerNode(LifecycleNode):
@@ -155,6 +257,8 @@ class ModelServerNode(LifecycleNode):
         self.batching = bool(self.get_parameter("input_batching").value)
         self.publish_policy = str(self.get_parameter("publish_policy").value)
         self.rate_timer: Any = None
+        self.responder: _ResponseWorker | None = None
+        self.response_epoch = 0
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -175,8 +279,9 @@ class ModelServerNode(LifecycleNode):
         self.n_publish_failures = 0
         self.n_inputs = 0
         self.n_swaps = 0
-        self.response_dirty = False
-        self.response_scheduled = False
+        self.response_dirty = False  # the latest model has no response submitted yet
+        self.response_pending = False  # a response submitted and not yet taken back
+        self.response_epoch += 1  # (results of jobs of an older epoch are dropped)
         self.last_response_time = -math.inf
         self.last_heartbeat = -math.inf
         self.flags = 0
@@ -347,14 +452,15 @@ class ModelServerNode(LifecycleNode):
         # the 1 Hz heartbeat and the quiet-input responses; the rate timer exists only while the
         # policy is rate.  Timers and staleness follow the node clock (use_sim_time: /clock).
         add(("timer", self.create_timer(0.05, self._tick)))
-        # The responses under continuous input: a one-shot timer started after an input, so that the
-        # response (about 1 ms of CPU) runs half an input interval later, when the subscribers have
-        # taken that input's model and before the next input arrives.
-        self.response_timer = self.create_timer(0.005, self._on_response_timer, autostart=False)
-        add(("timer", self.response_timer))
+        # The wing-tip responses (about 1 ms of CPU each) are computed in a thread of their own, which
+        # hands each one back through this guard condition: the executor thread publishes it.
+        self.response_ready = self.create_guard_condition(self._on_response_done)
+        add(("guard_condition", self.response_ready))
+        self.responder = _ResponseWorker(_build_response, self.response_ready.trigger)
         self.response_period = 1.0 / float(self.get_parameter("response_rate_hz").value)
 
     def _destroy_entities(self) -> None:
+        self._stop_responder()
         self._set_rate_timer(False)
         for kind, entity in reversed(self.entities):
             getattr(self, f"destroy_{kind}")(entity)
@@ -376,8 +482,8 @@ class ModelServerNode(LifecycleNode):
         self._publish_diagnostics(self._health(self._now()), "deactivate")
         self.active = False
         self._set_rate_timer(False)
-        self.response_timer.cancel()
-        self.response_scheduled = False
+        self.response_epoch += 1  # a response in progress is dropped
+        self.response_pending = False
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -385,6 +491,16 @@ class ModelServerNode(LifecycleNode):
         self.serving = None
         self._reset_state()
         return super().on_cleanup(state)
+
+    def _stop_responder(self) -> None:
+        if self.responder is not None:
+            self.responder.stop()
+            self.responder = None
+
+    def destroy_node(self) -> None:
+        """Stop the response thread (it triggers a guard condition of this node), then destroy the node."""
+        self._stop_responder()
+        super().destroy_node()
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = False
@@ -494,12 +610,10 @@ class ModelServerNode(LifecycleNode):
             self.inputs.update(update)
         self.n_inputs += len(updates)
         self._serve(self._point(), stamp_ns, now)
-        due = now - self.last_response_time >= self.response_period
-        if self.response_dirty and due and not self.response_scheduled:
-            gap = 0.01 if previous is None else now - previous
-            self.response_timer.timer_period_ns = int(1e9 * min(max(0.5 * gap, 0.0005), 0.025))
-            self.response_timer.reset()
-            self.response_scheduled = True
+        # Under continuous input the response is computed half an input interval later, when the
+        # subscribers have taken this input's model and before the next input arrives.
+        gap = 0.01 if previous is None else now - previous
+        self._submit_response(now, min(max(0.5 * gap, 0.0005), 0.025))
 
     def _point(self) -> tuple[float, ...]:
         """The latest value of every axis (NaN for an axis without one yet: an invalid point)."""
@@ -527,11 +641,6 @@ class ModelServerNode(LifecycleNode):
         if self.publish_policy == "on_change" and serving.server.should_publish(served, self.flags):
             self._publish(served, now)
         self._check_health(now)
-
-    def _on_response_timer(self) -> None:
-        self.response_timer.cancel()
-        self.response_scheduled = False
-        self._publish_response(self._now())
 
     def _on_rate(self) -> None:
         # This timer exists only while the policy is rate; a republished model keeps its stamp.
@@ -578,30 +687,40 @@ class ModelServerNode(LifecycleNode):
             self.last_heartbeat = now
             self.rate.sample(now, self.n_inputs)
             self._publish_diagnostics(self._health(now), "periodic")
-        # While inputs arrive, the input path publishes the responses between them.
+        # While inputs arrive, the input path submits the responses between them.
         last_input = self.monitor.last_time
-        quiet = last_input is None or now - last_input >= self.response_period
-        if quiet and now - self.last_response_time >= self.response_period:
-            self._publish_response(now)
+        if last_input is None or now - last_input >= self.response_period:
+            self._submit_response(now, 0.0)
 
-    def _publish_response(self, now: float) -> None:
-        serving = self.serving
-        if not self.active or serving is None or self.latest is None or self.latest.scheduled is None \
-                or not self.response_dirty:
+    def _submit_response(self, now: float, delay: float) -> None:
+        """Have the response of the latest model computed in ``delay`` s, if one is due (at most
+        ``response_rate_hz``, one at a time, and only for a model that has none yet)."""
+        serving, latest, responder = self.serving, self.latest, self.responder
+        if not (self.active and self.response_dirty and not self.response_pending
+                and now - self.last_response_time >= self.response_period):
+            return
+        if serving is None or latest is None or latest.scheduled is None or responder is None:
             return
         self.response_dirty = False
+        self.response_pending = True
         self.last_response_time = now
-        exc_name = str(self.get_parameter("excitation").value)
-        dt = float(self.get_parameter("response_dt").value)
-        sched = self.latest.scheduled
+        value = self.get_parameter
+        responder.submit(_ResponseJob(self.response_epoch, serving, latest.scheduled, self.latest_stamp_ns,
+                                      str(value("excitation").value), float(value("response_horizon").value),
+                                      float(value("response_dt").value)), delay)
+
+    def _on_response_done(self) -> None:
+        """Publish the response the thread finished, unless its epoch has ended (deactivated, swapped)."""
+        result = None if self.responder is None else self.responder.take()
+        if result is None:
+            return
+        job, msg, error = result
+        if job.epoch != self.response_epoch or not self.active:
+            return
+        self.response_pending = False
         try:
-            resp = tip_response(sched, excitation=exc_name, dt=dt,  # type: ignore[arg-type]
-                                horizon=float(self.get_parameter("response_horizon").value))
-            sec, nsec = divmod(self.latest_stamp_ns, _NS)
-            msg = response_to_msg(resp, point=sched.point, excitation=exc_name, dt=dt,
-                                  stations=serving.loaded.stations,
-                                  parameter_names=serving.loaded.grid.parameter_names)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            if msg is None:
+                raise ValueError(error)
             self.pub_resp.publish(msg)
         except Exception as exc:  # as for models: reported, never raised
             self._publish_failed(f"wing-tip response failed: {exc}")
@@ -686,6 +805,8 @@ class ModelServerNode(LifecycleNode):
         new.server.set_deadband(old.server.deadband)
         self.serving = new
         self.n_swaps += 1
+        self.response_epoch += 1  # no response of the old grid is published from now on
+        self.response_pending = False
         self.latest, self.latest_modes = None, []
         self.pub_info.publish(grid_info_msg(new.loaded.grid, new.loaded.grid_id))
         self.get_logger().info(f"serving grid {new.loaded.grid_id[:12]} from {new.loaded.path} (swap {self.n_swaps})")
@@ -845,6 +966,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         node = ModelServerNode()
         if node.get_parameter("autostart").value:
             _start(node)
+        sys.setswitchinterval(_SWITCH_INTERVAL)
         # Everything allocated so far (modules, the grid) lives as long as the process: moved out
         # of the collector's generations, so a full collection never walks it while serving.
         gc.collect()
