@@ -35,7 +35,9 @@ from nodeproc import (
 
 from lpv_model_server.flight_profiles import START_NS
 from lpv_model_server.io import grid_id, load_grid, save_grid
+from lpv_model_server.model import StateSpaceModel as StateSpaceModel_
 from lpv_model_server.schedule import LpvGrid
+from lpv_model_server.serving import tip_response
 from lpv_msgs.msg import GridInfo, SchedulingInput, StateSpaceModel
 from lpv_msgs.srv import GetModel, LoadGrid
 
@@ -56,6 +58,25 @@ def other_grid_file(grid_file: Path) -> Path:
     path = grid_file.with_name("other.npz")
     save_grid(LpvGrid(g.models, g.modes, {**g.provenance, "note": "the second grid"}), path)
     return path
+
+
+def _with_station(grid: LpvGrid, gain: float, path: Path) -> Path:
+    """``grid`` with its first four outputs, times ``gain``, named as one wing station's (bend_s1, ...):
+    the node publishes responses for it, ``gain`` times those of ``gain`` 1."""
+    names = ("bend_s1", "bend_rate_s1", "torsion_s1", "torsion_rate_s1")
+    models = [StateSpaceModel_(m.a, m.b, gain * m.c[:4], gain * m.d[:4], m.e, state_names=m.state_names,
+                               input_names=m.input_names, disturbance_names=m.disturbance_names, output_names=names)
+              for m in grid.models]
+    save_grid(LpvGrid(models, grid.modes, {**grid.provenance, "note": f"station outputs times {gain:g}"}), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def station_grid_files(grid_file: Path) -> tuple[Path, Path]:
+    """Two grids with a wing station, the second's outputs twice the first's (two grid_ids, one envelope)."""
+    g = load_grid(grid_file)
+    return _with_station(g, 1.0, grid_file.with_name("station1.npz")), \
+        _with_station(g, 2.0, grid_file.with_name("station2.npz"))
 
 
 @pytest.fixture
@@ -206,6 +227,45 @@ def test_grid_swap_under_a_100_hz_stream(launch: Any, grid_file: Path, other_gri
     client.wait_for(lambda: bool(infos), "the latched GridInfo")
     assert infos[-1].grid_id == new_id and [a.name for a in infos[-1].axes] == ["mach"]
     client.node.destroy_subscription(info)
+
+
+def test_grid_swap_every_response_is_of_one_grid(launch: Any, station_grid_files: tuple[Path, Path],
+                                                 domain_id: int) -> None:
+    """The responses (computed in the node's response thread) across a swap under a 100 Hz stream: each
+    one equals the response of one grid's model at its parameters, the old grid's before the new one's,
+    never one after the other's; every entry finite."""
+    old_file, new_file = station_grid_files
+    client = launch("deadband:=0.0", "excitation:=impulse", "response_rate_hz:=20.0", grid=old_file)
+    grids = {"old": load_grid(old_file), "new": load_grid(new_file)}
+    loader = client.node.create_client(LoadGrid, "/lpv_model_server/load_grid")
+    client.wait_for(loader.service_is_ready, "the load_grid service")
+    player = subprocess.Popen([str(LPV_BAG), "play", str(BAGS / "accel_climb"), "--topics", "/mach", "--quiet"],
+                              env=rosenv.ros_env(ROS_DOMAIN_ID=str(domain_id)), stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        client.wait_for(lambda: len(client.responses) >= 5, "five responses of the old grid")
+        res = client.call(loader, LoadGrid.Request(path=str(new_file)), "load_grid(new)")
+        assert res.success and res.grid_id == grid_id(grids["new"]), res.message
+        n = len(client.responses)
+        client.wait_for(lambda: len(client.responses) >= n + 5, "five responses after the swap")
+    finally:
+        player.kill()
+        player.wait()
+    origins = []
+    for r in client.responses:
+        got = np.array([r.bending, r.bending_rate, r.torsion, r.torsion_rate])
+        assert got.shape == (4, len(r.time)) and len(r.time) > 1 and np.isfinite(got).all()
+        point = tuple(r.parameters)
+        matches = []
+        for name, grid in grids.items():
+            want = tip_response(grid.evaluate(point), excitation="impulse", horizon=2.0, dt=0.01)
+            ref = np.array([want.bending[0], want.bending_rate[0], want.torsion[0], want.torsion_rate[0]])
+            if np.allclose(got, ref, rtol=1e-12, atol=1e-14 * float(np.abs(ref).max())):
+                matches.append(name)
+        assert len(matches) == 1, f"the response at {point} is of {matches or 'neither grid'}"
+        origins += matches
+    k = origins.index("new")
+    assert k >= 5 and origins == ["old"] * k + ["new"] * (len(origins) - k), origins
 
 
 def test_late_subscriber_gets_the_last_model_at_once(launch: Any) -> None:
