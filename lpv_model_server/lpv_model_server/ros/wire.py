@@ -167,9 +167,15 @@ class ModelSerializer:
         self._age = w.put("d", 0.0)
         self.buf = w.buf
         dt = np.dtype(np.float64).newbyteorder("<" if order == "<" else ">")
-        self._views = {key: np.frombuffer(self.buf, dtype=dt, count=self.sizes[key[-1]] * (k if key[:2] == "dp" else 1),
-                                          offset=off)
-                       for key, off in offsets.items() if self.is_mach or not key.startswith("dm")}
+        views = {key: np.frombuffer(self.buf, dtype=dt, count=self.sizes[key[-1]] * (k if key[:2] == "dp" else 1),
+                                    offset=off)
+                 for key, off in offsets.items() if self.is_mach or not key.startswith("dm")}
+        # Per matrix: its view, the views of its slopes (one block per axis) and of d*_dmach, shaped as the
+        # matrix, so that one update is one copy per array (no reshape, no index arithmetic).
+        self._fields = [(key, views[key].reshape(getattr(m, key).shape),
+                         views["dp" + key].reshape(k, *getattr(m, key).shape),
+                         views["dm" + key].reshape(getattr(m, key).shape) if self.is_mach else None)
+                        for key in _SLOTS]
         self._point_view = np.frombuffer(self.buf, dtype=dt, count=k, offset=self._point)
         self._requested_view = np.frombuffer(self.buf, dtype=dt, count=k, offset=self._requested)
         self._weights_view = np.frombuffer(self.buf, dtype=dt, count=k, offset=self._weights)
@@ -216,19 +222,17 @@ class ModelSerializer:
             list that differs from the construction's.
         """
         m = sched.model
-        views = self._views
         partials = [sched.partials[n] for n in self.names]
-        for key in _SLOTS:
+        for key, value, slopes, dmach in self._fields:
             x = getattr(m, key)
-            size = self.sizes[key]
-            if x.size != size or any(p[key].size != size for p in partials):
-                raise ValueError(f"field {key} has {x.size} values, this serializer was built for {size}")
-            views[key][:] = x.reshape(-1)
-            dp = views["dp" + key]
+            shape = value.shape
+            if x.shape != shape or any(p[key].shape != shape for p in partials):
+                raise ValueError(f"field {key} has shape {x.shape}, this serializer was built for {shape}")
+            value[...] = x
             for a, p in enumerate(partials):
-                dp[a * size:(a + 1) * size] = p[key].reshape(-1)
-            if self.is_mach:
-                views["dm" + key][:] = partials[0][key].reshape(-1)
+                slopes[a] = p[key]
+            if dmach is not None:
+                dmach[...] = partials[0][key]
         if len(modes) != len(self._modes):
             raise ValueError(f"{len(modes)} modes given, this serializer was built for {len(self._modes)}")
         buf = self.buf
