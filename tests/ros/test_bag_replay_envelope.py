@@ -16,7 +16,10 @@ tests/ros/test_bag_replay.py).  That bag is checked against an independent deriv
   interpolator's A;
 * for ``faulty_envelope``, the fault list predicts the statuses: HELD for each NaN / inf / negative
   burst on either axis, CLAMPED at the envelope edge of the spiked axis, one stale episode per
-  one-axis dropout and one stuck episode per frozen axis.
+  one-axis dropout and one stuck episode per frozen axis;
+* a short bag of the stamped input (lpv_msgs/SchedulingInput, both axes by name), written here with
+  the project's BagWriter: one model per input, the interpolator's, stamped with the input's
+  measurement time.
 """
 
 from __future__ import annotations
@@ -35,11 +38,12 @@ import rosenv
 from replay_expect import CLAMPED, HELD, RgiReference, assert_matches, expect, same_values
 
 from lpv_model_server.errors import LpvError
-from lpv_model_server.flight_profiles import ENVELOPE_FAULTS, ENVELOPE_PROFILES, flight_profile
+from lpv_model_server.flight_profiles import ENVELOPE_FAULTS, ENVELOPE_PROFILES, START_NS, flight_profile
 from lpv_model_server.io import grid_id, load_grid
-from lpv_model_server.ros.bagio import read_messages
+from lpv_model_server.ros.bagio import BagWriter, read_messages
 from lpv_model_server.ros.convert import msg_partials
 from lpv_model_server.ros.replay import input_arguments, replay
+from lpv_model_server.ros.typestore import lpv_typestore
 from lpv_model_server.serving import tip_response
 
 BAGS = rosenv.ROOT / "bags"
@@ -162,6 +166,41 @@ def test_envelope_replay_through_the_node(name: str, envelope_grid: Path, tmp_pa
         assert all(m.status == 0 for m in models) and onsets == {1: 2, 2: 0}
         # The climb crosses the flutter boundary: stable at the start, an unstable mode at the end.
         assert events[1][3] == () and events[-1][3] != ()
+
+
+def test_stamped_input_bag_replays_through_the_node(envelope_grid: Path, tmp_path: Path) -> None:
+    """A short bag of the stamped input (lpv_msgs/SchedulingInput: both axes by name, in the other order
+    than the grid's, the measurement time in the header 3 ms before the log time), written with
+    BagWriter and replayed: one model per input, in order, each the interpolator's model at the input's
+    point (tests/ros/replay_expect.py) and stamped with the input's measurement time."""
+    grid = load_grid(envelope_grid)
+    ref = RgiReference(grid)
+    n, period = 40, 50_000_000
+    mach, altitude = np.linspace(0.55, 0.85, n), np.linspace(9500.0, 12500.0, n)
+    types = lpv_typestore().types
+    bag = tmp_path / "stamped"
+    stamps = []
+    with BagWriter(bag) as writer:
+        writer.add_topic("/adc/scheduling_input", "lpv_msgs/msg/SchedulingInput")
+        for k in range(n):
+            log = START_NS + k * period
+            sec, nsec = divmod(log - 3_000_000, 1_000_000_000)
+            stamps.append((sec, nsec))
+            header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
+                                                  frame_id="adc")
+            writer.write("/adc/scheduling_input", log, types["lpv_msgs/msg/SchedulingInput"](
+                header=header, names=["altitude", "mach"], values=np.array([altitude[k], mach[k]])))
+    res = replay(envelope_grid, bag, tmp_path / "out", rate=1.0, node_params={**NODE, "deadband": 0.0},
+                 timeout=60.0)
+    assert "Traceback" not in res.node_log
+    models = [m.decode() for m in read_messages(res.output, ["/lpv/model"])]
+    # (After the last input the node republishes the last model once its input has gone stale.)
+    fresh = [m for m in models if m.input_flags == 0]
+    assert [tuple(m.parameters) for m in fresh] == list(zip(mach, altitude, strict=True))
+    assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in fresh] == stamps
+    assert all(m.status == 0 for m in models) and len(models) - len(fresh) <= 1
+    for m in models:
+        assert_is_reference(m, ref)
 
 
 def test_replay_wires_every_input_topic_to_its_axis() -> None:
