@@ -188,8 +188,9 @@ def role_pub(altitude: float | None, targets: list[str]) -> int:
     """Publisher: on ``run TARGET RATE N LO HI PATH`` sends N distinct Mach values in (LO, HI) at RATE Hz.
 
     With ``altitude`` (a Mach x altitude grid), it first sends that altitude on the node's
-    ``altitude`` topic, ten times over 0.5 s (best effort: one sent before the node's side has
-    matched would be lost); without a Mach value yet the node serves nothing for them.
+    ``altitude`` topic, ten times over 0.5 s, which the nodes subscribe reliably for the benchmark
+    (best effort, all ten were lost on a loaded machine whenever the node's side matched late, and
+    the node then served nothing); without a Mach value yet the node serves nothing for them.
     """
     import rclpy
     from rclpy.serialization import serialize_message
@@ -395,8 +396,9 @@ class Bench:
             # gives the history the node had before (10), as the echo has.
             return Child([PYTHON, "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}",
                           "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}",
-                          "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10", *(["-r", f"__ns:={ns}"] if ns
-                                                                                        else [])],
+                          "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10",
+                          "-p", f"qos_overrides.{ns}/altitude.subscription.reliability:=reliable",
+                          *(["-r", f"__ns:={ns}"] if ns else [])],
                          node_env, tmp / log, pipes=False)
 
         self.targets = {
