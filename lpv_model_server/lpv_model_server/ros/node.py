@@ -11,6 +11,10 @@ publishers), subscriptions, services and timers; ``on_activate`` enables the pub
 the latched GridInfo and starts serving; ``on_deactivate`` stops serving (inputs are ignored);
 ``on_cleanup`` / ``on_shutdown`` destroy what configure created.  With ``autostart`` (default)
 ``main`` configures and activates the node at once.  ``~/load_grid`` swaps grids while active.
+
+Threads: the executor's (every callback, every publication) and the response thread, which
+computes the wing-tip responses (about 1 ms each) off the input path and hands each message back
+to the executor thread through a guard condition (:class:`_ResponseWorker`).
 """
 
 from __future__ import annotations
