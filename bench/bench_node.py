@@ -374,6 +374,13 @@ class Phase:
         self.held = bool(self.send_rate >= 0.97 * self.rate and self.received >= 0.99 * self.n
                          and self.growth_ms < max(0.5, float(first)))
 
+    @property
+    def missed_pct(self) -> float:
+        """Missed deadlines: the share (%) of inputs whose model did not reach the subscriber's callback
+        within one input period of the send (the model of the previous input still the newest), or never."""
+        with np.errstate(invalid="ignore"):
+            return float(100.0 * np.mean(~(self.latency_ms <= 1e3 / self.rate)))
+
     def pct(self, q: float, *, reader: bool = False) -> float:
         if not self.received:
             return float("nan")
@@ -583,13 +590,14 @@ def verdict(ok: bool) -> str:
 def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str, np.ndarray], window: float,
            rss_rate: float, baseline: str = "") -> None:
     print(f"\nrate sweep (each window {window:g} s; held = rate achieved, >= 99 % back, no latency growth):")
-    print(f"{'target':6} {'rate Hz':>8} {'sent Hz':>8} {'back %':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} "
-          f"{'growth':>7} {'CPU %':>6}  held")
+    print(f"{'target':6} {'rate Hz':>8} {'sent Hz':>8} {'back %':>7} {'miss %':>7} {'p50 ms':>7} {'p99 ms':>7} "
+          f"{'max ms':>7} {'growth':>7} {'CPU %':>6}  held   (miss: no model within one input period)")
     for rate in sorted({p.rate for ps in sweep.values() for p in ps}):
         for target in sweep:
             for p in sweep[target]:
                 if p.rate == rate:
-                    print(f"{target:6} {rate:8.0f} {p.send_rate:8.1f} {100 * p.received / p.n:7.2f} {p.pct(50):7.3f} "
+                    print(f"{target:6} {rate:8.0f} {p.send_rate:8.1f} {100 * p.received / p.n:7.2f} "
+                          f"{p.missed_pct:7.2f} {p.pct(50):7.3f} "
                           f"{p.pct(99):7.3f} {np.nanmax(p.latency_ms):7.2f} {p.growth_ms:+7.3f} {p.cpu_pct:6.1f}  "
                           f"{'yes' if p.held else 'NO'}")
 
@@ -637,9 +645,9 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
     held_1k = {t: next((p for p in sweep[t] if p.rate == 1000), None) for t in sweep}
     if any(p is not None for p in held_1k.values()):
         print("\n1 kHz hold (a whole window at 1000 Hz input): " + ", ".join(
-            f"{t} {'held' if p.held else 'NOT held'} ({100 * p.received / p.n:.2f} % back, sent {p.send_rate:.0f} Hz, "
-            f"p99 {p.pct(99):.2f} ms)" if p is not None else f"{t} not measured (a lower rate not held)"
-            for t, p in held_1k.items()))
+            f"{t} {'held' if p.held else 'NOT held'} ({100 * p.received / p.n:.2f} % back, {p.missed_pct:.2f} % "
+            f"missed deadlines, sent {p.send_rate:.0f} Hz, p99 {p.pct(99):.2f} ms)" if p is not None
+            else f"{t} not measured (a lower rate not held)" for t, p in held_1k.items()))
     if "base" in sweep:
         base = at100("base")
         print(f"\nnode vs base (the node of {baseline}, same windows, alternating):")
