@@ -35,6 +35,7 @@ from nodeproc import (
 
 from lpv_model_server.flight_profiles import START_NS
 from lpv_model_server.io import grid_id, load_grid, save_grid
+from lpv_model_server.model import ModelSet
 from lpv_model_server.model import StateSpaceModel as StateSpaceModel_
 from lpv_model_server.schedule import LpvGrid
 from lpv_model_server.serving import tip_response
@@ -64,10 +65,12 @@ def _with_station(grid: LpvGrid, gain: float, path: Path) -> Path:
     """``grid`` with its first four outputs, times ``gain``, named as one wing station's (bend_s1, ...):
     the node publishes responses for it, ``gain`` times those of ``gain`` 1."""
     names = ("bend_s1", "bend_rate_s1", "torsion_s1", "torsion_rate_s1")
+    ms = grid.models
     models = [StateSpaceModel_(m.a, m.b, gain * m.c[:4], gain * m.d[:4], m.e, state_names=m.state_names,
                                input_names=m.input_names, disturbance_names=m.disturbance_names, output_names=names)
-              for m in grid.models]
-    save_grid(LpvGrid(models, grid.modes, {**grid.provenance, "note": f"station outputs times {gain:g}"}), path)
+              for m in ms.models]
+    station_set = ModelSet(ms.parameter, models, ms.rigid_states, parameter_name=ms.parameter_name)
+    save_grid(LpvGrid(station_set, grid.modes, {**grid.provenance, "note": f"station outputs times {gain:g}"}), path)
     return path
 
 
