@@ -675,6 +675,9 @@ def main() -> int:
     ap.add_argument("--altitude", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: claimed via tests/ros/rosenv.py)")
     ap.add_argument("--rates", default="100,200,500,1000,2000,5000", help="input rates of the sweep (Hz)")
+    ap.add_argument("--every-rate", action="store_true",
+                    help="measure every rate of --rates for every target, also above a rate not held (on a loaded "
+                         "machine a stall in one window need not mean that a higher rate is not held)")
     ap.add_argument("--window", type=float, help="seconds per rate (default 30, 3 with --quick)")
     ap.add_argument("--updates", type=int, help="updates for the RSS figure (default 100000, 10000 with --quick)")
     ap.add_argument("--rss-rate", type=float, default=1000.0, help="input rate of the RSS run (Hz)")
@@ -725,7 +728,7 @@ def main() -> int:
             for k, rate in enumerate(sorted(rates)):
                 order = names[k % len(names):] + names[:k % len(names)]  # each target first in turn
                 for target in order:
-                    if sweep[target] and not sweep[target][-1].held:
+                    if sweep[target] and not sweep[target][-1].held and not args.every_rate:
                         continue
                     p = bench.run(target, rate, max(1, int(rate * window)))
                     sweep[target].append(p)
