@@ -104,6 +104,7 @@ NODE_QOS_DEPTH = 10  # the node's qos_depth default; the echo uses the same
 INSTRUMENT_DEPTH = 1000  # publisher and subscriber of the benchmark: deep enough never to drop
 STARTUP_TIMEOUT = 60.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+RESPONSE_KEY = "wing-tip response (its own thread)"
 
 
 # --- helper processes -----------------------------------------------------------------------------
@@ -187,8 +188,9 @@ def role_pub(altitude: float | None, targets: list[str]) -> int:
     """Publisher: on ``run TARGET RATE N LO HI PATH`` sends N distinct Mach values in (LO, HI) at RATE Hz.
 
     With ``altitude`` (a Mach x altitude grid), it first sends that altitude on the node's
-    ``altitude`` topic, ten times over 0.5 s (best effort: one sent before the node's side has
-    matched would be lost); without a Mach value yet the node serves nothing for them.
+    ``altitude`` topic, ten times over 0.5 s, which the nodes subscribe reliably for the benchmark
+    (best effort, all ten were lost on a loaded machine whenever the node's side matched late, and
+    the node then served nothing); without a Mach value yet the node serves nothing for them.
     """
     import rclpy
     from rclpy.serialization import serialize_message
@@ -372,6 +374,13 @@ class Phase:
         self.held = bool(self.send_rate >= 0.97 * self.rate and self.received >= 0.99 * self.n
                          and self.growth_ms < max(0.5, float(first)))
 
+    @property
+    def missed_pct(self) -> float:
+        """Missed deadlines: the share (%) of inputs whose model did not reach the subscriber's callback
+        within one input period of the send (the model of the previous input still the newest), or never."""
+        with np.errstate(invalid="ignore"):
+            return float(100.0 * np.mean(~(self.latency_ms <= 1e3 / self.rate)))
+
     def pct(self, q: float, *, reader: bool = False) -> float:
         if not self.received:
             return float("nan")
@@ -394,8 +403,9 @@ class Bench:
             # gives the history the node had before (10), as the echo has.
             return Child([PYTHON, "-m", "lpv_model_server.ros.node", "--ros-args", "-p", f"grid_file:={grid}",
                           "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}",
-                          "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10", *(["-r", f"__ns:={ns}"] if ns
-                                                                                        else [])],
+                          "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10",
+                          "-p", f"qos_overrides.{ns}/altitude.subscription.reliability:=reliable",
+                          *(["-r", f"__ns:={ns}"] if ns else [])],
                          node_env, tmp / log, pipes=False)
 
         self.targets = {
@@ -481,7 +491,7 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    from lpv_model_server.ros.node import ModelServerNode, _start
+    from lpv_model_server.ros.node import ModelServerNode, _build_response, _ResponseJob, _start
     from lpv_model_server.serving import mode_summary
 
     ctx = Context()
@@ -525,20 +535,25 @@ def measure_compute(grid_file: Path, domain_id: int, n: int) -> dict[str, np.nda
             t0 = pc()
             node._on_mach_raw(inputs[i])
             out["callback, 10 ms idle before each"][i] = pc() - t0
-        # The node's timers share its one thread with the Mach callback: an input that arrives while one
-        # runs waits for it.  Each timer callback timed as the executor would call it (the response timer
-        # with a new input pending, as under continuous input).
+        # The node's timers share its one thread with the input callbacks: an input that arrives while one
+        # runs waits for it.  Each timer callback timed as the executor would call it (with no response
+        # submitted meanwhile); the wing-tip response, which the node computes in a thread of its own
+        # (off the input path), timed on its own.
+        node.response_pending = True
         reps = max(1, n // 20)
         for timer in node.timers:
-            one_shot = timer is node.response_timer
-            period = "one-shot after an input" if one_shot else f"{1e9 / timer.timer_period_ns:g} Hz"
-            key = f"timer {timer.callback.__name__} ({period})"
+            key = f"timer {timer.callback.__name__} ({1e9 / timer.timer_period_ns:g} Hz)"
             out[key] = np.empty(reps)
             for i in range(reps):
-                node.response_dirty = True
                 t0 = pc()
                 timer.callback()
                 out[key][i] = pc() - t0
+        job = _ResponseJob(node.response_epoch, node.serving, served.scheduled, 0, "gust", 2.0, 0.01)
+        out[RESPONSE_KEY] = np.empty(reps)
+        for i in range(reps):
+            t0 = pc()
+            _build_response(job)
+            out[RESPONSE_KEY][i] = pc() - t0
         return {k: v * 1e-6 for k, v in out.items()}
     finally:
         node.destroy_node()
@@ -575,13 +590,14 @@ def verdict(ok: bool) -> str:
 def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str, np.ndarray], window: float,
            rss_rate: float, baseline: str = "") -> None:
     print(f"\nrate sweep (each window {window:g} s; held = rate achieved, >= 99 % back, no latency growth):")
-    print(f"{'target':6} {'rate Hz':>8} {'sent Hz':>8} {'back %':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} "
-          f"{'growth':>7} {'CPU %':>6}  held")
+    print(f"{'target':6} {'rate Hz':>8} {'sent Hz':>8} {'back %':>7} {'miss %':>7} {'p50 ms':>7} {'p99 ms':>7} "
+          f"{'max ms':>7} {'growth':>7} {'CPU %':>6}  held   (miss: no model within one input period)")
     for rate in sorted({p.rate for ps in sweep.values() for p in ps}):
         for target in sweep:
             for p in sweep[target]:
                 if p.rate == rate:
-                    print(f"{target:6} {rate:8.0f} {p.send_rate:8.1f} {100 * p.received / p.n:7.2f} {p.pct(50):7.3f} "
+                    print(f"{target:6} {rate:8.0f} {p.send_rate:8.1f} {100 * p.received / p.n:7.2f} "
+                          f"{p.missed_pct:7.2f} {p.pct(50):7.3f} "
                           f"{p.pct(99):7.3f} {np.nanmax(p.latency_ms):7.2f} {p.growth_ms:+7.3f} {p.cpu_pct:6.1f}  "
                           f"{'yes' if p.held else 'NO'}")
 
@@ -624,14 +640,14 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
                        ("encode", "ModelSerializer.encode"), ("compute", "compute = sum of the three"),
                        ("callback", "node._on_mach_raw (whole callback)"),
                        ("callback, 10 ms idle before each", "  the same, 10 ms idle before each"),
-                       *((k, k) for k in comp if k.startswith("timer "))):
+                       *((k, k) for k in comp if k.startswith("timer ")), (RESPONSE_KEY, RESPONSE_KEY)):
         print(f"  {label:34} p50 {np.median(comp[key]):7.4f}   p99 {np.percentile(comp[key], 99):7.4f}")
     held_1k = {t: next((p for p in sweep[t] if p.rate == 1000), None) for t in sweep}
     if any(p is not None for p in held_1k.values()):
         print("\n1 kHz hold (a whole window at 1000 Hz input): " + ", ".join(
-            f"{t} {'held' if p.held else 'NOT held'} ({100 * p.received / p.n:.2f} % back, sent {p.send_rate:.0f} Hz, "
-            f"p99 {p.pct(99):.2f} ms)" if p is not None else f"{t} not measured (a lower rate not held)"
-            for t, p in held_1k.items()))
+            f"{t} {'held' if p.held else 'NOT held'} ({100 * p.received / p.n:.2f} % back, {p.missed_pct:.2f} % "
+            f"missed deadlines, sent {p.send_rate:.0f} Hz, p99 {p.pct(99):.2f} ms)" if p is not None
+            else f"{t} not measured (a lower rate not held)" for t, p in held_1k.items()))
     if "base" in sweep:
         base = at100("base")
         print(f"\nnode vs base (the node of {baseline}, same windows, alternating):")
@@ -659,6 +675,9 @@ def main() -> int:
     ap.add_argument("--altitude", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: claimed via tests/ros/rosenv.py)")
     ap.add_argument("--rates", default="100,200,500,1000,2000,5000", help="input rates of the sweep (Hz)")
+    ap.add_argument("--every-rate", action="store_true",
+                    help="measure every rate of --rates for every target, also above a rate not held (on a loaded "
+                         "machine a stall in one window need not mean that a higher rate is not held)")
     ap.add_argument("--window", type=float, help="seconds per rate (default 30, 3 with --quick)")
     ap.add_argument("--updates", type=int, help="updates for the RSS figure (default 100000, 10000 with --quick)")
     ap.add_argument("--rss-rate", type=float, default=1000.0, help="input rate of the RSS run (Hz)")
@@ -709,7 +728,7 @@ def main() -> int:
             for k, rate in enumerate(sorted(rates)):
                 order = names[k % len(names):] + names[:k % len(names)]  # each target first in turn
                 for target in order:
-                    if sweep[target] and not sweep[target][-1].held:
+                    if sweep[target] and not sweep[target][-1].held and not args.every_rate:
                         continue
                     p = bench.run(target, rate, max(1, int(rate * window)))
                     sweep[target].append(p)
