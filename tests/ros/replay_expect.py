@@ -21,9 +21,10 @@ message on that axis' topic); the point is the latest value of every axis:
 
 The node notices a silence on its 20 Hz health tick, or at the next input, whichever comes first.
 When an input of another axis arrives within a tick (plus a margin) of the moment the silence
-begins, either may come first: the republication and the event of the tick are then *optional*
-(:func:`assert_matches` lets them be absent).  With one axis this never happens (no input arrives
-during a silence).
+begins, either may come first, and what follows differs (the republication of the tick moves the
+deadband's reference): each such moment is a fork, and :func:`expect_all` gives the outputs of
+every combination (``tick_first`` of :func:`expect`); the node's outputs must be one of them
+(:func:`assert_one_matches`).  With one axis this never happens (no input arrives during a silence).
 
 The modes' stability comes from ``unstable`` (default: the library's ``mode_summary``; the
 Mach x altitude replays pass :func:`rgi_unstable`, an independent one).
@@ -31,6 +32,7 @@ Mach x altitude replays pass :func:`rgi_unstable`, an independent one).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -56,8 +58,7 @@ class Expected:
     models: list[tuple[Point, int, int]]  # (point of the model, status, input flags) of each publication
     events: list[Event]  # event keys after the first input, in order
     last_point: Point | None  # point of the model served after the last input
-    optional_models: frozenset[int] = frozenset()  # indices into models that may be absent
-    optional_events: frozenset[int] = frozenset()
+    forks: int = 0  # silences whose onset the tick and an input may notice first (see expect's tick_first)
 
 
 def library_unstable(grid: LpvGrid) -> Callable[[Point], tuple[str, ...]]:
@@ -112,9 +113,11 @@ class RgiReference:
 
 def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequence[str] | None = None,
            deadband: float, policy: str = "clamp", staleness_timeout: float, stuck_timeout: float,
-           unstable: Callable[[Point], tuple[str, ...]] | None = None) -> Expected:
+           unstable: Callable[[Point], tuple[str, ...]] | None = None, tick_first: Sequence[bool] = ()) -> Expected:
     """Expected outputs for inputs ``values`` of ``axes`` (default: the grid's one axis) arriving at
-    ``times`` (s, as the node receives them)."""
+    ``times`` (s, as the node receives them).  ``tick_first[k]``: at the k-th fork (a silence that
+    begins within a tick and a margin before an input), whether the health tick notices it before that
+    input (it republishes the last model, stale) or the input does (default: the tick)."""
     names = grid.parameter_names
     axes = list(axes) if axes is not None else [names[0]] * len(values)
     bounds = dict(zip(names, grid.bounds, strict=True))
@@ -129,14 +132,12 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
     run: dict[str, tuple[float, float, int]] = {n: (math.nan, 0.0, 0) for n in names}  # value, start, count
     models: list[tuple[Point, int, int]] = []
     events: list[Event] = []
-    optional_models: set[int] = set()
-    optional_events: set[int] = set()
     served: Point | None = None
     status, condition = OK, "none"
     pub: tuple[Point, int, int] | None = None
     last_key: Event | None = None
     flags_now = 0
-    near_stale = False  # a tentative stale republication was predicted (see offer)
+    forks = 0
 
     def unstable_modes(point: Point | None) -> tuple[str, ...]:
         if point is None:
@@ -152,32 +153,21 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
         return any(count >= 2 and stuck_timeout > 0 and (last_t[n] or 0.0) - start > stuck_timeout
                    for n, (_, start, count) in run.items())
 
-    def emit(key: Event, optional: bool = False) -> None:
+    def emit(key: Event) -> None:
         nonlocal last_key
         if key != last_key:
-            if optional:
-                optional_events.add(len(events))
             events.append(key)
             last_key = key
 
-    def offer(flags: int, optional: bool = False, tentative: bool = False) -> None:
-        """Predict a publication of ``served`` with ``flags``; a ``tentative`` one (the node may or may not
-        make it) leaves the deadband reference as it was, and makes the next stale one optional."""
-        nonlocal pub, flags_now, near_stale
-        if near_stale and flags & STALE:  # the node made the tentative one instead, or this one
-            optional, near_stale = True, False
+    def offer(flags: int) -> None:
+        """Predict a publication of ``served`` with ``flags`` if the on_change rule makes one."""
+        nonlocal pub, flags_now
         flags_now = flags
         if served is not None and (pub is None or status != pub[1] or flags != pub[2]
                                    or any(abs(v - w) > db for v, w, db in zip(served, pub[0], deadbands,
                                                                               strict=True))):
-            entry = (served, status, flags)
-            if optional:
-                optional_models.add(len(models))
-            models.append(entry)
-            if tentative:
-                near_stale = True
-            else:
-                pub = entry
+            pub = (served, status, flags)
+            models.append(pub)
 
     for t, axis, v in zip(np.asarray(times).tolist(), axes, np.asarray(values).tolist(), strict=True):
         # A silence that began since the previous input: the health tick notices it at the latest
@@ -185,9 +175,13 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
         seen = [lt for lt in last_t.values() if lt is not None]
         if seen and not flags_now & STALE and stale(t) and all(lt is not None for lt in last_t.values()):
             began = min(lt for lt in seen if t - lt > staleness_timeout) + staleness_timeout
-            optional = t <= began + TICK + MARGIN
-            offer(STALE | (STUCK if stuck() else 0), optional, tentative=optional)
-            emit((condition, True, stuck(), unstable_modes(served)), optional)
+            tick = True
+            if t <= began + TICK + MARGIN:  # a fork: the tick or this input notices it first
+                tick = tick_first[forks] if forks < len(tick_first) else True
+                forks += 1
+            if tick:
+                offer(STALE | (STUCK if stuck() else 0))
+                emit((condition, True, stuck(), unstable_modes(served)))
         latest[axis] = v
         last_t[axis] = t
         value, start, count = run[axis]
@@ -209,7 +203,14 @@ def expect(grid: LpvGrid, times: np.ndarray, values: np.ndarray, *, axes: Sequen
     # After the last input the stream goes stale.
     offer(STALE | (STUCK if stuck() else 0))
     emit((condition, True, stuck(), unstable_modes(served)))
-    return Expected(models, events, served, frozenset(optional_models), frozenset(optional_events))
+    return Expected(models, events, served, forks)
+
+
+def expect_all(grid: LpvGrid, times: np.ndarray, values: np.ndarray, **rules: Any) -> list[Expected]:
+    """:func:`expect` for every combination of which comes first at its forks (``2 ** forks`` of them)."""
+    first = expect(grid, times, values, **rules)
+    return [expect(grid, times, values, tick_first=c, **rules)
+            for c in itertools.product((True, False), repeat=first.forks)]
 
 
 def same_values(a: np.ndarray, b: np.ndarray) -> bool:
@@ -217,14 +218,21 @@ def same_values(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
 
 
-def assert_matches(got: list[Any], want: list[Any], optional: frozenset[int], what: str) -> None:
-    """``got`` is ``want`` with some of its ``optional`` entries left out."""
-    j = 0
-    for i, w in enumerate(want):
-        if j < len(got) and got[j] == w:
-            j += 1
-        elif i not in optional:
-            around = [(k, want[k], k in optional) for k in range(max(0, i - 3), min(len(want), i + 3))]
-            raise AssertionError(f"{what}: expected #{i} {w}, got #{j} {got[j] if j < len(got) else 'nothing'} "
-                                 f"(context: {got[max(0, j - 2):j + 3]}; expected around it: {around})")
-    assert j == len(got), f"{what}: {len(got) - j} more than expected from #{j}: {got[j:j + 5]}"
+def assert_one_matches(got_models: list[Any], got_events: list[Any], alternatives: Sequence[Expected]) -> Expected:
+    """The alternative whose models and events are exactly ``got_models`` and ``got_events``; otherwise an
+    AssertionError naming the first difference from the alternative that agrees longest."""
+    def agree(a: list[Any], b: list[Any]) -> int:
+        return next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), min(len(a), len(b)))
+
+    for alt in alternatives:
+        if alt.models == got_models and alt.events == got_events:
+            return alt
+    best = max(alternatives, key=lambda alt: (agree(alt.models, got_models), agree(alt.events, got_events)))
+    for what, want, got in (("models", best.models, got_models), ("events", best.events, got_events)):
+        i = agree(want, got)
+        if want != got:
+            raise AssertionError(f"{what}: none of the {len(alternatives)} orders predicted matches; the closest "
+                                 f"expects #{i} {want[i] if i < len(want) else 'nothing'}, got "
+                                 f"{got[i] if i < len(got) else 'nothing'} (got around it: {got[max(0, i - 2):i + 3]}; "
+                                 f"expected: {want[max(0, i - 2):i + 3]})")
+    raise AssertionError("unreachable")  # pragma: no cover

@@ -35,7 +35,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rosenv
-from replay_expect import CLAMPED, HELD, RgiReference, assert_matches, expect, same_values
+from replay_expect import CLAMPED, HELD, RgiReference, assert_one_matches, expect_all, same_values
 
 from lpv_model_server.errors import LpvError
 from lpv_model_server.flight_profiles import ENVELOPE_FAULTS, ENVELOPE_PROFILES, START_NS, flight_profile
@@ -108,14 +108,12 @@ def test_envelope_replay_through_the_node(name: str, envelope_grid: Path, tmp_pa
     for axis in AXES:
         want = np.array([v for v, a in zip(v_played, axes, strict=True) if a == axis])
         assert same_values(np.array([m.data for m in by_topic[f"/{axis}"]]), want)
-    exp = expect(grid, t_played / rate, v_played, axes=axes, deadband=NODE["deadband"],
-                 policy=NODE["out_of_envelope"], staleness_timeout=NODE["staleness_timeout"],
-                 stuck_timeout=NODE["stuck_timeout"], unstable=ref.unstable)
+    alternatives = expect_all(grid, t_played / rate, v_played, axes=axes, deadband=NODE["deadband"],
+                              policy=NODE["out_of_envelope"], staleness_timeout=NODE["staleness_timeout"],
+                              stuck_timeout=NODE["stuck_timeout"], unstable=ref.unstable)
 
     # Models: count, order, status and flags as predicted; each one the interpolator's model.
     models = by_topic["/lpv/model"]
-    assert_matches([(tuple(m.parameters), m.status, m.input_flags) for m in models], exp.models,
-                   exp.optional_models, "models")
     gid = grid_id(grid)
     for m in models:
         assert m.grid_id == gid and list(m.parameter_names) == AXES and list(m.parameter_units) == ["1", "m"]
@@ -124,7 +122,7 @@ def test_envelope_replay_through_the_node(name: str, envelope_grid: Path, tmp_pa
 
     # Wing-tip responses: the library's response of the model at the response's point.
     responses = by_topic["/lpv/wing_tip_response"]
-    assert responses and tuple(responses[-1].parameters) == exp.last_point
+    assert responses and {tuple(responses[-1].parameters)} == {alt.last_point for alt in alternatives}
     for r in responses[:: max(1, len(responses) // 6)] + responses[-1:]:
         want_r = tip_response(grid.evaluate(tuple(r.parameters)), excitation="gust", horizon=NODE["response_horizon"],
                               dt=NODE["response_dt"])
@@ -140,7 +138,8 @@ def test_envelope_replay_through_the_node(name: str, envelope_grid: Path, tmp_pa
         if kv["trigger"] == "event" and int(kv["inputs_received"]) >= 1:
             unstable = tuple(kv["unstable_modes"].split(",")) if kv.get("unstable_modes") else ()
             events.append((kv["input_condition"], kv["input_stale"] == "true", kv["input_stuck"] == "true", unstable))
-    assert_matches(events, exp.events, exp.optional_events, "events")
+    # Models and events exactly as predicted for one order of tick and input at each fork.
+    assert_one_matches([(tuple(m.parameters), m.status, m.input_flags) for m in models], events, alternatives)
     infos = by_topic["/lpv/grid_info"]
     assert len(infos) == 1 and infos[0].grid_id == gid and [a.name for a in infos[0].axes] == AXES
 
