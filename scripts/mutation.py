@@ -38,14 +38,17 @@ from io import BytesIO
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Each core module and the narrowest test selection that covers it (paths relative to the root):
+#: Each core module and the narrowest test selection that covers it (pytest arguments: paths relative
+#: to the root, and options such as "-k"):
 #: the files whose tests call the module directly, so that a surviving mutant costs seconds, not the
 #: whole suite.  A test file outside a module's selection may kill more of its mutants; the score is
 #: that of this selection.
 MODULES: dict[str, tuple[str, ...]] = {
     "alignment": ("tests/core/test_alignment.py", "tests/core/test_alignment_nd.py", "tests/core/test_options.py",
                   "tests/core/test_sigma_references.py"),
-    "norms": ("tests/core/test_norms.py", "tests/core/test_sigma_references.py"),
+    # The compiled Hinf kernels are not mutated (numba code), so norms' tests run on the NumPy path
+    # only: "-k" drops their "compiled" variants (10 s of 25 s, a numba compilation in each child).
+    "norms": ("tests/core/test_norms.py", "tests/core/test_sigma_references.py", "-k", "not compiled"),
     "parameter_grid": ("tests/core/test_parameter_grid.py", "tests/core/test_parameter_grid_properties.py",
                        "tests/io/test_io_nd.py"),
     "gridding": ("tests/core/test_gridding.py", "tests/core/test_gridding_nd.py", "tests/core/test_boundaries.py",

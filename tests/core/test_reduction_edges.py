@@ -10,6 +10,7 @@ from lpv_model_server import (
     InvalidValueError,
     ModeDescriptor,
     ModelSet,
+    ParameterGrid,
     StateSpaceModel,
     align_modes,
     cmca,
@@ -123,3 +124,42 @@ def test_omitted_modes_rank_last_whatever_the_scale_of_the_costs(smooth_set) -> 
     for scale in (1e-6, 1.0, 1e6):
         out = cmca(res, n_modes=2, variant="stable", intensity=scale * np.eye(1))
         assert out.ranking[-1] == flutter, scale
+
+
+def test_grid_on_two_axes_keeps_the_sub_grid_the_rigid_states_and_the_retained_mode_names(smooth_set) -> None:
+    # Six models of a 1-D set placed on a 3 x 2 (Mach, altitude) grid; the grid of the corner
+    # points (a 2 x 2 sub-grid) must hold the reduced models of exactly those points, on those axes.
+    ms, _ = smooth_set(p=6, m=4, seed=6)
+    full = ParameterGrid({"mach": [0.5, 0.6, 0.7], "altitude": [1000.0, 9000.0]})
+    out = cmca(align_modes(ModelSet.on_grid(full, ms.models, rigid_states=(0, 1))), n_modes=2)
+    sub = ParameterGrid({"mach": [0.5, 0.7], "altitude": [1000.0, 9000.0]})
+    points = [0, 1, 4, 5]  # flat (C-order) numbers of the sub-grid's points in the full grid
+    names = ["bending 1", "torsion 1", "bending 2", "torsion 2"]
+    grid = out.grid(points, axes=sub, mode_names=names, rigid_states=(1,))
+    assert grid.parameter_names == ("mach", "altitude")
+    assert [v.tolist() for v in grid.grid.values] == [[0.5, 0.7], [1000.0, 9000.0]]
+    assert grid.models.rigid_states == (1,)
+    assert grid.mode_names == tuple(names[j] for j in out.retained) and len(grid.mode_names) == 2
+    for k, i in enumerate(points):
+        np.testing.assert_array_equal(grid.models[k].a, out.reduced[i].model.a)
+    # At a node the schedule returns that point's reduced model.
+    np.testing.assert_array_equal(grid.evaluate({"mach": 0.7, "altitude": 1000.0}).model.c,
+                                  out.reduced[4].model.c)
+
+
+def test_selection_breaks_ties_of_cost_by_aligned_index_as_the_ranking_does(smooth_set) -> None:
+    # The even modes do not reach the output (their columns of C are 0 in modal coordinates), so
+    # their costs v_j = trace(C_j P_(j,:) C') are exactly 0: four modes tie.  The four odd modes are
+    # kept first, then the tied ones in aligned index order, as `ranking` lists them: n_modes = 5
+    # keeps mode 0.  (NumPy's default sort is not stable on such arrays on x86.)
+    ms, _ = smooth_set(p=2, m=8, seed=4, crossing=False)
+    models = []
+    for mm in align_modes(ms).models:
+        c = mm.model.c.copy()
+        for j in range(0, 8, 2):
+            c[:, mm.block(j)] = 0.0
+        models.append(mm.with_model(StateSpaceModel(mm.model.a, mm.model.b, c, None, mm.model.e)))
+    out = cmca(models, n_modes=5)
+    assert not np.any(out.composite_sigma[::2]) and np.all(out.composite_sigma[1::2] != 0)
+    assert out.ranking[4:] == (0, 2, 4, 6)
+    assert out.retained == tuple(sorted(out.ranking[:5])) == (0, 1, 3, 5, 7)
