@@ -114,7 +114,8 @@ class CmcaResult:
     variant : str
         The variant used for ranking and selection.
     ranking : tuple of int
-        Aligned mode indices by decreasing ``|M_j|`` of ``variant`` (omitted modes last).
+        Aligned mode indices by decreasing ``|M_j|`` of ``variant`` (equal costs in aligned index
+        order, omitted modes last); after the forced modes the selection takes them in this order.
     forced : tuple of int
         Modes kept regardless of cost (unstable somewhere).
     retained : tuple of int
