@@ -56,8 +56,10 @@ MODULES: dict[str, tuple[str, ...]] = {
     "modal": ("tests/core/test_modal.py", "tests/core/test_modal_blocks.py", "tests/io/test_io_mode_names.py"),
     "reduction": ("tests/core/test_reduction.py", "tests/core/test_reduction_edges.py", "tests/core/test_boundaries.py",
                   "tests/core/test_sigma_references.py", "tests/core/test_options.py"),
+    # The N-D schedule (LpvGrid._evaluate_cell) is tested with the parameter grid, against scipy.
     "schedule": ("tests/core/test_schedule.py", "tests/core/test_schedule_edges.py", "tests/core/test_serving.py",
-                 "tests/io/test_io_grid_file.py", "tests/io/test_io_nd.py"),
+                 "tests/io/test_io_grid_file.py", "tests/io/test_io_nd.py", "tests/core/test_parameter_grid.py",
+                 "tests/core/test_parameter_grid_properties.py"),
     "simulate": ("tests/core/test_simulate.py", "tests/core/test_simulate_edges.py"),
 }
 #: mutmut's exit codes (mutmut/stats.py): 1 and 3 killed, 0 survived, 5 and 33 no test reaches the

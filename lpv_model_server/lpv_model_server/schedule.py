@@ -150,9 +150,7 @@ class LpvGrid:
         object.__setattr__(self, "mode_names", names)
         object.__setattr__(self, "modes", modes)
         object.__setattr__(self, "provenance", dict(self.provenance))
-        stacks = {k: getattr(self.models, k) for k in ("a", "b", "e", "c", "d")}
-        for arr in stacks.values():
-            arr.setflags(write=False)
+        stacks = {k: getattr(self.models, k) for k in ("a", "b", "e", "c", "d")}  # fresh stacked copies
         # For evaluate(): all five matrices of each point side by side in one row, and the slopes
         # of every interval computed once, so that one interpolation is two vector operations.
         q = len(self.models)
