@@ -144,8 +144,9 @@ class CmcaResult:
              axes: ParameterGrid | None = None, mode_names: Sequence[str] = ()) -> LpvGrid:
         """The :class:`LpvGrid` of the reduced models at the given (retained) grid points.
 
-        ``axes``: the retained sub-grid when the grid has several axes (``points`` are then its
-        points' flat numbers in the full grid, in the sub-grid's order); a 1-D grid otherwise.
+        ``axes``: the retained sub-grid, with any number of axes (``points`` are then its points'
+        flat numbers in the full grid, in the sub-grid's order); without it, a 1-D grid of the
+        models' parameters named ``parameter_name``.
         ``mode_names``: the names of all ``m`` aligned modes (by aligned index), if the set has
         them; the grid keeps those of the retained modes (:attr:`LpvGrid.mode_names`).
         """
@@ -157,7 +158,7 @@ class CmcaResult:
         descr += [ModeDescriptor(f"mode {j}", j, first.block_sizes[k], False) for k, j in enumerate(self.retained)]
         nr = first.n_rigid
         rigid = tuple(range(nr)) if rigid_states is None else tuple(rigid_states)
-        if axes is not None and axes.ndim > 1:
+        if axes is not None:
             ms = ModelSet.on_grid(axes, tuple(mm.model for mm in models), rigid_states=rigid)
         else:
             ms = ModelSet(np.array([mm.parameter for mm in models]), tuple(mm.model for mm in models), rigid,

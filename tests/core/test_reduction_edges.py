@@ -30,6 +30,10 @@ def test_grid_mode_table_names_and_indices(smooth_set) -> None:
     named = out.grid([0, 3], parameter_name="altitude", rigid_states=(1,))
     assert named.models.parameter_name == "altitude" and named.models.rigid_states == (1,)
     np.testing.assert_array_equal(named.models.a, grid.models.a)
+    # Given axes (here one) are the grid's, whatever parameter_name says.
+    on_axes = out.grid([0, 3], axes=ParameterGrid({"speed": [1.0, 2.0]}))
+    assert on_axes.parameter_names == ("speed",) and on_axes.parameter.tolist() == [1.0, 2.0]
+    np.testing.assert_array_equal(on_axes.models.a, grid.models.a)
 
 
 def test_grid_without_rigid_partition(smooth_set) -> None:

@@ -98,6 +98,20 @@ def test_slow_and_integrating_modes_match_their_closed_forms(lam: float) -> None
     np.testing.assert_allclose(impulse_response(m, t)[:, 0, 0], np.exp(lam * t), rtol=1e-12)
 
 
+def test_series_branch_is_exact_to_rounding_just_below_its_threshold() -> None:
+    # |lam h| = 9.99e-7, just below the 1e-6 where the first-order-hold coefficients switch to their
+    # Taylor series: their lh^2 terms change them by up to lh^2 / 6 = 1.7e-13 relative, so the series
+    # must be right to its second order for the responses to match the closed forms (the step
+    # (e^{lam t} - 1) / lam by expm1, the ramp as its series sum_{n >= 2} lam^(n-2) t^n / n!) to a
+    # few units of rounding (2e-15; 11 steps of h = 1 s).
+    lam = -9.99e-7
+    m = StateSpaceModel(np.array([[lam]]), np.ones((1, 1)), np.ones((1, 1)))
+    t = np.arange(11.0)
+    ramp = sum(lam ** (n - 2) * t**n / math.factorial(n) for n in range(2, 8))
+    np.testing.assert_allclose(step_response(m, t)[1:, 0, 0], np.expm1(lam * t[1:]) / lam, rtol=2e-15, atol=0)
+    np.testing.assert_allclose(forced_response(m, t, t[:, None])[1:, 0], ramp[1:], rtol=2e-15, atol=0)
+
+
 def test_two_samples_propagate_one_step() -> None:
     # One step of h: y(h) = (e^{lam h} - 1) / lam for a unit step, by the modal and the fallback paths.
     t = np.array([0.0, 0.5])
@@ -183,6 +197,25 @@ def test_uniformity_tolerance_grows_with_the_horizon(model: StateSpaceModel) -> 
     short_t[1:] += 2e-10 * rng.uniform(-1, 1, short_t.size - 1)
     with pytest.raises(InvalidValueError, match="uniformly spaced"):
         forced_response(model, short_t)
+
+
+def test_uniformity_tolerance_is_a_floor_of_1e_12_and_grows_with_the_last_time(model: StateSpaceModel) -> None:
+    # A step may differ from the first one by 1e-9 h + 1e-12 max(1, |t_end|).  Both bounds are met from
+    # either side by moving the last sample: on [0, 1] with h = 1e-4 the floor 1e-12 dominates (a
+    # deviation of 1.5e-12 is refused); on [0, 2000] with h = 1 the bound is 1e-9 + 2e-12 * 1000 = 3e-9
+    # (2.9995e-9 accepted; with the second-to-last time the bound would be 2.999e-9).
+    fine = np.arange(10_001) * 1e-4
+    fine[-1] += 1.5e-12
+    with pytest.raises(InvalidValueError, match="uniformly spaced"):
+        forced_response(model, fine)
+    fine[-1] -= 1.0e-12
+    assert forced_response(model, fine).shape == (fine.size, 3)
+    coarse = np.arange(2001.0)
+    coarse[-1] += 2.9995e-9
+    assert forced_response(model, coarse).shape == (coarse.size, 3)
+    coarse[-1] += 1e-11
+    with pytest.raises(InvalidValueError, match="uniformly spaced"):
+        forced_response(model, coarse)
 
 
 def test_defective_model_with_varying_input_matches_python_control() -> None:
