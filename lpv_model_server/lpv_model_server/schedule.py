@@ -162,7 +162,7 @@ class LpvGrid:
             span = np.diff(self.models.parameter)[:, None]
             # Huge finite entries may overflow here: the slopes are then inf, which the server's
             # check (serving.check_servable) reports for the file instead of a warning here.
-            with np.errstate(over="ignore", invalid="ignore"):
+            with np.errstate(over="ignore"):  # finite entries: no 0/0 or inf - inf here
                 dflat = (flat[1:] - flat[:-1]) / span
         else:
             dflat = np.zeros((1, flat.shape[1]))
