@@ -144,7 +144,11 @@ def test_batched_modal_distances_match_python_control_loop(metric: str) -> None:
     m1 = modal_form(StateSpaceModel(a1, b1, c1))
     m2 = modal_form(StateSpaceModel(a2, b1, c1))
     sigma = max(float(np.max(m.eigenvalues.real)) for m in (m1, m2)) + 0.5
-    dist = modal_distances(m1, m2, metric=metric, sigma=sigma)
+    _assert_pair_distances(modal_distances(m1, m2, metric=metric, sigma=sigma), m1, m2, metric, sigma)
+
+
+def _assert_pair_distances(dist: np.ndarray, m1, m2, metric: str, sigma: float) -> None:
+    """Every entry of ``dist`` against python-control's norm of the shifted error system (u to y)."""
     for j in range(m1.n_modes):
         for k in range(m2.n_modes):
             if m1.block_sizes[j] != m2.block_sizes[k]:
@@ -159,6 +163,69 @@ def test_batched_modal_distances_match_python_control_loop(metric: str) -> None:
             sys = control.ss(aerr, berr, cerr, 0)
             ref = control.norm(sys, 2) if metric == "h2" else control.linfnorm(sys, tol=1e-12)[0]
             assert dist[j, k] == pytest.approx(ref, rel=1e-6 if metric == "hinf" else 1e-9)
+
+
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+def test_modal_distances_with_more_inputs_and_outputs_than_error_terms_and_the_default_shift(metric: str) -> None:
+    # Six inputs and six outputs: more than the four pole terms of a pair's error system, so the Hinf
+    # path reduces both sides by QR (the same singular values); a stable pair, so the default sigma = 0.
+    rng = np.random.default_rng(21)
+    n = 6
+    a1 = rng.standard_normal((n, n)) / np.sqrt(n)
+    a1 -= (np.max(np.linalg.eigvals(a1).real) + 0.4) * np.eye(n)
+    b, c = rng.standard_normal((n, 6)), rng.standard_normal((6, n))
+    m1 = modal_form(StateSpaceModel(a1, b, c))
+    m2 = modal_form(StateSpaceModel(a1 + 0.05 * rng.standard_normal((n, n)), b, c))
+    _assert_pair_distances(modal_distances(m1, m2, metric=metric), m1, m2, metric, 0.0)  # type: ignore[arg-type]
+
+
+def test_h2_controllability_form_empty_and_one_state_systems() -> None:
+    # Fewer outputs than inputs: the controllability Gramian of eq. (9) is used; reference the
+    # observability Gramian by scipy (the dual form) and python-control.
+    rng = np.random.default_rng(8)
+    n = 7
+    a = rng.standard_normal((n, n)) / np.sqrt(n)
+    a -= (np.max(np.linalg.eigvals(a).real) - 0.2) * np.eye(n)  # one eigenvalue at +0.2: unstable
+    b, c = rng.standard_normal((n, 4)), rng.standard_normal((2, n))
+    sigma = 0.9
+    ash = a - sigma * np.eye(n)
+    q = scipy.linalg.solve_continuous_lyapunov(ash.T, -c.T @ c)
+    assert sigma_h2_norm(a, b, c, sigma=sigma) == pytest.approx(np.sqrt(np.trace(b.T @ q @ b)), rel=1e-9)
+    assert sigma_h2_norm(a, b, c, sigma=sigma) == pytest.approx(control.norm(control.ss(ash, b, c, 0), 2), rel=1e-8)
+    # No state, no input or no output: G = 0.
+    assert sigma_h2_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((3, 0))) == 0.0
+    assert sigma_h2_norm(-np.eye(2), np.zeros((2, 0)), np.ones((3, 2))) == 0.0
+    assert sigma_h2_norm(-np.eye(2), np.ones((2, 2)), np.zeros((0, 2))) == 0.0
+    # One state, closed form: ||b c / (s + 2)||_2 = |b c| / sqrt(2 * 2).
+    assert sigma_h2_norm([[-2.0]], [[3.0]], [[1.0]]) == pytest.approx(1.5, rel=1e-14)
+    # A - sigma I with an eigenvalue exactly on the axis (1 - 1 = 0): not Hurwitz, the norm is inf.
+    assert sigma_h2_norm([[1.0]], [[1.0]], [[1.0]], sigma=1.0) == np.inf
+
+
+def test_pole_residue_h2_is_infinite_unless_every_pole_lies_left_of_the_shift() -> None:
+    # G(s) = 1 / (s - p): ||G(s + sigma)||_2 = 1 / sqrt(2 (sigma - p)) for p < sigma (closed form).
+    one = np.ones((1, 1, 1), dtype=complex)
+    assert norms.pole_residue_h2(np.array([-1.5 + 0j]), one[0], one[0], sigma=0.5) == pytest.approx(0.5, rel=1e-14)
+    for p in (0.5, 0.7):  # on the shifted axis, and right of it
+        assert norms.pole_residue_h2(np.array([p + 0j]), one[0], one[0], sigma=0.5) == np.inf
+
+
+def test_modal_distances_name_the_model_whose_mode_reaches_the_shift() -> None:
+    # Modes -1 +- 2j and 0.5 +- 3j (exact in modal form): sigma = 0.5 equals the top real part.
+    a = np.array([[0.5, 3.0, 0, 0], [-3.0, 0.5, 0, 0], [0, 0, -1.0, 2.0], [0, 0, -2.0, -1.0]])
+    rng = np.random.default_rng(2)
+    b, c = rng.standard_normal((4, 2)), rng.standard_normal((3, 4))
+    unstable = modal_form(StateSpaceModel(a, b, c))
+    stable = modal_form(StateSpaceModel(a - np.eye(4), b, c))
+    message = (r"^{}: largest modal real part 0\.5 is not below sigma = 0\.5; "
+               r"the sigma-shifted norm is not defined$")
+    with pytest.raises(InvalidValueError, match=message.format("first model")):
+        modal_distances(unstable, stable, sigma=0.5)
+    with pytest.raises(InvalidValueError, match=message.format("second model")):
+        modal_distances(stable, unstable, sigma=0.5)
+    assert np.all(np.isfinite(modal_distances(stable, unstable, sigma=0.5 + 1e-9)))
+    with pytest.raises(InvalidValueError, match=r"^metric='h3'; expected 'h2' or 'hinf'$"):
+        modal_distances(stable, stable, metric="h3")  # type: ignore[arg-type]
 
 
 def test_modal_distances_reject_too_small_sigma() -> None:
