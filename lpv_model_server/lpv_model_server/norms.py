@@ -436,6 +436,9 @@ def pole_residue_hinf(poles: ComplexArray, gammas: ComplexArray, betas: ComplexA
                       tol: float = 1e-10, max_iter: int = 50) -> FloatArray:
     """Hinf norms of a batch of pole-residue systems ``sum_t gamma_t beta_t / (s + sigma - p_t)``.
 
+    Each system is real: its terms come in conjugate pairs (or are real), so that ``|G(-j w)| =
+    |G(j w)|`` and only frequencies ``w >= 0`` are searched.
+
     Parameters
     ----------
     poles : (P, T) complex

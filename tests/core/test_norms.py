@@ -386,3 +386,25 @@ def test_hinf_badly_scaled_states(hinf_path: str) -> None:
     a_s, b_s, c_s = a * s[None, :] / s[:, None], b / s[:, None], c * s[None, :]
     ref = _linfnorm(a, b, c, d)
     assert sigma_hinf_norm(a_s, b_s, c_s, d) == pytest.approx(ref, rel=1e-8)
+
+
+def test_pole_residue_hinf_closed_form_zero_system_exact_tolerance_and_non_convergence() -> None:
+    # G(s) = 1 / (s^2 + 2 zeta w s + w^2) as the terms r / (s - p) + conj(r) / (s - conj(p)),
+    # r = 1 / (p - conj(p)); its peak is 1 / (2 zeta w^2 sqrt(1 - zeta^2)) (closed form, zeta < 1/sqrt 2).
+    # The second system of the batch has zero residues: its norm is exactly 0.
+    zeta, w = 0.05, 4.0
+    p = -zeta * w + 1j * w * np.sqrt(1 - zeta**2)
+    r = 1.0 / (p - np.conj(p))
+    poles = np.array([[p, np.conj(p)], [p, np.conj(p)]])
+    gammas = np.array([[[r], [np.conj(r)]], [[0.0], [0.0]]], dtype=complex)
+    betas = np.ones((2, 2, 1), dtype=complex)
+    peak = 1.0 / (2 * zeta * w**2 * np.sqrt(1 - zeta**2))
+    out = norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0)  # default tol 1e-10
+    assert out[0] == pytest.approx(peak, rel=3e-10) and out[0] <= peak * (1 + 1e-13) and out[1] == 0.0
+    # A tolerance of 0 (or below rounding) still terminates: the iteration stops when the bound
+    # cannot improve, although rounding leaves eigenvalues of H(gamma) on the axis.
+    for tol in (0.0, 1e-16):
+        assert norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0, tol=tol)[0] == pytest.approx(peak, rel=1e-12)
+    with pytest.raises(ConvergenceError, match=r"^Hinf iteration \(Bruinsma-Steinbuch\) did not converge for 1 "
+                                               r"system\(s\) in 0 iterations at tol=1e-10$"):
+        norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0, max_iter=0)
