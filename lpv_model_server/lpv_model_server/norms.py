@@ -457,8 +457,12 @@ def pole_residue_hinf(poles: ComplexArray, gammas: ComplexArray, betas: ComplexA
     ps = poles - sigma
     unstable = np.any(ps.real >= 0, axis=1)
     cf, bf = _reduce_terms(gammas, betas)
-    w0 = _initial_frequencies(ps)
-    lb = _sv_max_diag(ps, cf, bf, w0).max(axis=1)
+    # The initial bound of the stable systems only: a pole on the shifted axis would divide by zero
+    # at its own frequency (and the SVD of an infinite response fails); such a system is inf anyway.
+    lb = np.zeros(poles.shape[0])
+    left = ~unstable
+    if np.any(left):
+        lb[left] = _sv_max_diag(ps[left], cf[left], bf[left], _initial_frequencies(ps[left])).max(axis=1)
     stable = ~unstable & (lb > 0)
 
     def ham(gamma: FloatArray, active: NDArray[np.bool_]) -> NDArray[Any]:

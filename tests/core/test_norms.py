@@ -408,3 +408,16 @@ def test_pole_residue_hinf_closed_form_zero_system_exact_tolerance_and_non_conve
     with pytest.raises(ConvergenceError, match=r"^Hinf iteration \(Bruinsma-Steinbuch\) did not converge for 1 "
                                                r"system\(s\) in 0 iterations at tol=1e-10$"):
         norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0, max_iter=0)
+
+
+def test_pole_residue_hinf_of_batches_with_unstable_and_zero_systems() -> None:
+    # Per system: inf when a pole lies at or right of sigma, 0 for zero residues, the closed form
+    # 1 / |Re p| of one real pole p < 0 (G = 1 / (s - p), peak at w = 0) otherwise; 3 systems of 2 terms.
+    poles = np.array([[-2.0, -3.0], [0.5, -1.0], [-1.0, -4.0]], dtype=complex)
+    gammas = np.array([[[1.0], [0.0]], [[1.0], [1.0]], [[0.0], [0.0]]], dtype=complex)
+    betas = np.ones((3, 2, 1), dtype=complex)
+    out = norms.pole_residue_hinf(poles, gammas, betas, sigma=0.5)
+    assert out[0] == pytest.approx(1.0 / 2.5, rel=1e-9) and out[1] == np.inf and out[2] == 0.0
+    # Nothing to iterate on: every system unstable, or every one zero.
+    assert norms.pole_residue_hinf(poles, gammas, betas, sigma=-2.0).tolist() == [np.inf] * 3
+    assert norms.pole_residue_hinf(poles[2:], gammas[2:], betas[2:], sigma=0.0).tolist() == [0.0]
