@@ -380,7 +380,8 @@ def _sv_max_diag(poles: ComplexArray, cf: ComplexArray, bf: ComplexArray, omega:
 def _imag_axis_frequencies(ham: NDArray[Any]) -> FloatArray:
     """Non-negative frequencies of the (numerically) imaginary eigenvalues of a batch of Hamiltonians.
 
-    Returns an array (P, 2N) with NaN where an eigenvalue is not on the axis.
+    An eigenvalue ``lambda`` of ``H`` counts as imaginary when ``|Re lambda| <= 1e-7 |lambda| +
+    1e-12 ||H||_F``.  Returns an array (P, 2N) with NaN where an eigenvalue is not on the axis.
     """
     ev = np.linalg.eigvals(ham) if ham.shape[0] > 1 else scipy.linalg.eigvals(ham[0], check_finite=False)[None]
     scale = np.linalg.norm(ham, ord="fro", axis=(-2, -1))[:, None]

@@ -421,3 +421,31 @@ def test_pole_residue_hinf_of_batches_with_unstable_and_zero_systems() -> None:
     # Nothing to iterate on: every system unstable, or every one zero.
     assert norms.pole_residue_hinf(poles, gammas, betas, sigma=-2.0).tolist() == [np.inf] * 3
     assert norms.pole_residue_hinf(poles[2:], gammas[2:], betas[2:], sigma=0.0).tolist() == [0.0]
+
+
+def test_modal_poles_residues_of_a_block_range_reproduce_its_transfer_functions() -> None:
+    # Blocks 1..2 of a modal model: terms (lambda, conj lambda) per mode, owned by that mode, whose sum
+    # gamma beta / (s - p) is C_j (s I - A_j)^-1 B_j of those blocks (the resolvent, by numpy), at s = 0.3 + 2j.
+    rng = np.random.default_rng(4)
+    a, b, c, _ = random_system(rng, 7)
+    mm = modal_form(StateSpaceModel(a, b, c))
+    poles, gammas, betas, owner = norms.modal_poles_residues(mm, blocks=slice(1, 3))
+    lam = mm.eigenvalues[1:3]
+    np.testing.assert_array_equal(poles, np.stack([lam, lam.conj()], axis=1).reshape(-1))
+    np.testing.assert_array_equal(owner, [1, 1, 2, 2])
+    s = 0.3 + 2.0j
+    idx = np.r_[mm.block(1), mm.block(2)]
+    m = mm.model
+    ref = m.c[:, idx] @ np.linalg.solve(s * np.eye(idx.size) - m.a[np.ix_(idx, idx)], m.b[idx])
+    got = np.einsum("tr,t,tk->rk", gammas, 1.0 / (s - poles), betas)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+def test_imaginary_axis_test_is_relative_to_the_eigenvalue_plus_a_slack_of_the_hamiltonian_norm() -> None:
+    # An eigenvalue counts as imaginary when |Re| <= 1e-7 |lambda| + 1e-12 ||H||_F (per matrix of the
+    # batch); diagonal matrices, so the eigenvalues are the entries.
+    batch = np.array([np.diag([5e-7 + 10j, 1e-3 + 10j]),  # 5e-7 <= 1e-6 + 1e-11: on; 1e-3 is off
+                      np.diag([0.0, 1j]),                  # 0 <= 0 + 1e-12: on (frequency 0)
+                      np.diag([1e-7, 1e6j])])              # 1e-7 <= 1e-14 + 1e-6: on (the slack)
+    got = norms._imag_axis_frequencies(batch)
+    np.testing.assert_array_equal(got, [[10.0, np.nan], [0.0, 1.0], [0.0, 1e6]])
