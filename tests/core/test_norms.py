@@ -147,8 +147,12 @@ def test_batched_modal_distances_match_python_control_loop(metric: str) -> None:
     _assert_pair_distances(modal_distances(m1, m2, metric=metric, sigma=sigma), m1, m2, metric, sigma)
 
 
-def _assert_pair_distances(dist: np.ndarray, m1, m2, metric: str, sigma: float) -> None:
-    """Every entry of ``dist`` against python-control's norm of the shifted error system (u to y)."""
+def _assert_pair_distances(dist: np.ndarray, m1, m2, metric: str, sigma: float, inputs: str = "control") -> None:
+    """Every entry of ``dist`` against python-control's norm of the shifted error system (``inputs`` to y)."""
+    def drive(mm):
+        m = mm.model
+        return {"control": m.b, "disturbance": m.e, "all": np.hstack([m.b, m.e])}[inputs]
+
     for j in range(m1.n_modes):
         for k in range(m2.n_modes):
             if m1.block_sizes[j] != m2.block_sizes[k]:
@@ -158,7 +162,7 @@ def _assert_pair_distances(dist: np.ndarray, m1, m2, metric: str, sigma: float) 
             # Error system G_j - G_k of eq. (12), shifted: built and measured by python-control.
             aerr = scipy.linalg.block_diag(m1.model.a[sj, sj], m2.model.a[sk, sk]) - sigma * np.eye(
                 m1.block_sizes[j] + m2.block_sizes[k])
-            berr = np.vstack([m1.model.b[sj], m2.model.b[sk]])
+            berr = np.vstack([drive(m1)[sj], drive(m2)[sk]])
             cerr = np.hstack([m1.model.c[:, sj], -m2.model.c[:, sk]])
             sys = control.ss(aerr, berr, cerr, 0)
             ref = control.norm(sys, 2) if metric == "h2" else control.linfnorm(sys, tol=1e-12)[0]
@@ -449,3 +453,16 @@ def test_imaginary_axis_test_is_relative_to_the_eigenvalue_plus_a_slack_of_the_h
                       np.diag([1e-7, 1e6j])])              # 1e-7 <= 1e-14 + 1e-6: on (the slack)
     got = norms._imag_axis_frequencies(batch)
     np.testing.assert_array_equal(got, [[10.0, np.nan], [0.0, 1.0], [0.0, 1e6]])
+
+
+@pytest.mark.parametrize("inputs", ["disturbance", "all"])
+def test_modal_distances_of_the_disturbance_input_and_of_all_inputs(inputs: str) -> None:
+    # Two control inputs and three disturbance inputs: G_j from E or from [B E] (eq. 12 with that input).
+    rng = np.random.default_rng(13)
+    a, b, c, _ = random_system(rng, 6)
+    e = rng.standard_normal((6, 3))
+    m1 = modal_form(StateSpaceModel(a, b[:, :2], c, None, e))
+    m2 = modal_form(StateSpaceModel(a + 0.05 * rng.standard_normal((6, 6)), b[:, :2], c, None, e))
+    for metric in ("h2", "hinf"):
+        dist = modal_distances(m1, m2, metric=metric, inputs=inputs)  # type: ignore[arg-type]
+        _assert_pair_distances(dist, m1, m2, metric, 0.0, inputs)
