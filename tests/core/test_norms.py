@@ -466,3 +466,34 @@ def test_modal_distances_of_the_disturbance_input_and_of_all_inputs(inputs: str)
     for metric in ("h2", "hinf"):
         dist = modal_distances(m1, m2, metric=metric, inputs=inputs)  # type: ignore[arg-type]
         _assert_pair_distances(dist, m1, m2, metric, 0.0, inputs)
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4])
+@pytest.mark.parametrize("count", [5, 30])
+def test_sqrt_lambda_max_matches_lapack(size: int, count: int) -> None:
+    # Closed forms (sizes 1, 2, and 3 for more than 24 matrices: the trigonometric cubic) against the
+    # largest eigenvalue by LAPACK's Hermitian solver; random complex Gram matrices G^H G.
+    rng = np.random.default_rng(size * 100 + count)
+    g = rng.standard_normal((count, 5, size)) + 1j * rng.standard_normal((count, 5, size))
+    gram = np.conj(np.swapaxes(g, -1, -2)) @ g
+    ref = np.sqrt(np.linalg.eigvalsh(gram)[:, -1])
+    np.testing.assert_allclose(norms._sqrt_lambda_max(gram), ref, rtol=1e-12)
+
+
+def test_hamiltonian_with_feedthrough_has_its_axis_eigenvalues_at_the_level_crossings() -> None:
+    # Boyd, Balakrishnan & Kabamba (1989): j w is an eigenvalue of H(g) iff g is a singular value of
+    # G(j w) = C (j w I - A)^-1 B + D (for g not a singular value of D).  Checked with numpy's dense
+    # eigenvalues and SVD, D != 0, at a level between ||D|| and the peak (python-control's linfnorm).
+    rng = np.random.default_rng(77)
+    n = 8
+    a, b, c, d = random_system(rng, n)
+    peak = _linfnorm(a, b, c, d)
+    dnorm = float(np.linalg.norm(d, 2))
+    g = dnorm + 0.7 * (peak - dnorm)
+    h = norms._FrequencyResponse(a, b, c, d).hamiltonian(g, np.empty((2 * n, 2 * n)))
+    ev = np.linalg.eigvals(h)
+    w = np.abs(ev[np.abs(ev.real) <= 1e-8 * np.abs(ev)].imag)
+    assert w.size >= 2
+    for wk in w:
+        sv = np.linalg.svd(c @ np.linalg.solve(1j * wk * np.eye(n) - a, b) + d, compute_uv=False)
+        assert float(np.min(np.abs(sv - g))) <= 1e-7 * g
