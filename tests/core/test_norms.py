@@ -497,3 +497,19 @@ def test_hamiltonian_with_feedthrough_has_its_axis_eigenvalues_at_the_level_cros
     for wk in w:
         sv = np.linalg.svd(c @ np.linalg.solve(1j * wk * np.eye(n) - a, b) + d, compute_uv=False)
         assert float(np.min(np.abs(sv - g))) <= 1e-7 * g
+
+
+def test_modal_frequency_response_applies_v_inverse_and_v_to_complex_vectors() -> None:
+    # V holds LAPACK's right eigenvectors (a complex pair stored as the columns Re v, Im v); V^-1 r for
+    # a complex r (the residuals of the iterative refinement) against numpy's LU solve with V itself.
+    rng = np.random.default_rng(5)
+    n = 9
+    a, b, c, d = random_system(rng, n)
+    fr = norms._FrequencyResponse(a, b, c, d)
+    assert fr.modal and fr.pos.size > 0
+    v = fr.vr.astype(complex)
+    v[:, fr.pos] = fr.vr[:, fr.pos] + 1j * fr.vr[:, fr.pos + 1]
+    v[:, fr.pos + 1] = np.conj(v[:, fr.pos])
+    r = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
+    np.testing.assert_allclose(fr._v_inverse(r), np.linalg.solve(v, r), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(fr._v_times(r), v @ r, rtol=1e-12, atol=1e-12)
