@@ -513,3 +513,20 @@ def test_modal_frequency_response_applies_v_inverse_and_v_to_complex_vectors() -
     r = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
     np.testing.assert_allclose(fr._v_inverse(r), np.linalg.solve(v, r), rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(fr._v_times(r), v @ r, rtol=1e-12, atol=1e-12)
+
+
+def test_frequency_response_fast_values_on_the_modal_and_the_dense_path() -> None:
+    # sigma_max(C (j w I - A)^-1 B + D) by numpy (solve and SVD) at none, one and several frequencies,
+    # for a diagonalisable A (modal path) and a Jordan block (defective: batched dense solves).
+    rng = np.random.default_rng(6)
+    a, b, c, d = random_system(rng, 5)
+    jordan = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]])
+    cases = [(a, b, c, d, True), (jordan, b[:3], c[:, :3], d, False)]
+    for am, bm, cm, dm, modal in cases:
+        fr = norms._FrequencyResponse(am, bm, cm, dm)
+        assert fr.modal is modal
+        assert fr.fast(np.zeros(0)).shape == (0,)
+        for omega in (np.array([0.7]), np.array([0.0, 0.5, 2.0, 9.0])):
+            ref = [np.linalg.svd(cm @ np.linalg.solve(1j * w * np.eye(am.shape[0]) - am, bm) + dm,
+                                 compute_uv=False)[0] for w in omega]
+            np.testing.assert_allclose(fr.fast(omega), ref, rtol=1e-9)
