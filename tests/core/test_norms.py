@@ -199,6 +199,7 @@ def test_h2_controllability_form_empty_and_one_state_systems() -> None:
     # No state, no input or no output: G = 0.
     assert sigma_h2_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((3, 0))) == 0.0
     assert sigma_h2_norm(-np.eye(2), np.zeros((2, 0)), np.ones((3, 2))) == 0.0
+    assert sigma_h2_norm(np.eye(2), np.zeros((2, 0)), np.ones((3, 2))) == 0.0  # unstable, but G = 0
     assert sigma_h2_norm(-np.eye(2), np.ones((2, 2)), np.zeros((0, 2))) == 0.0
     # One state, closed form: ||b c / (s + 2)||_2 = |b c| / sqrt(2 * 2).
     assert sigma_h2_norm([[-2.0]], [[3.0]], [[1.0]]) == pytest.approx(1.5, rel=1e-14)
@@ -230,6 +231,13 @@ def test_modal_distances_name_the_model_whose_mode_reaches_the_shift() -> None:
     assert np.all(np.isfinite(modal_distances(stable, unstable, sigma=0.5 + 1e-9)))
     with pytest.raises(InvalidValueError, match=r"^metric='h3'; expected 'h2' or 'hinf'$"):
         modal_distances(stable, stable, metric="h3")  # type: ignore[arg-type]
+    with pytest.raises(InvalidValueError, match=r"^inputs='both'; expected 'control', 'disturbance' or 'all'$"):
+        modal_distances(stable, stable, inputs="both")  # type: ignore[arg-type]
+    p, g, bv = stable.eigenvalues, *norms.modal_block_vectors(stable)[::-1]
+    sizes = np.asarray(stable.block_sizes)
+    with pytest.raises(InvalidValueError, match=r"^metric='h3'; expected 'h2' or 'hinf'$"):
+        norms.mode_distance_matrix(p, g, bv, sizes, p, g, bv, sizes, metric="h3", sigma=0.0,  # type: ignore[arg-type]
+                                   tol=1e-10)
 
 
 def test_modal_distances_reject_too_small_sigma() -> None:
@@ -478,6 +486,10 @@ def test_sqrt_lambda_max_matches_lapack(size: int, count: int) -> None:
     gram = np.conj(np.swapaxes(g, -1, -2)) @ g
     ref = np.sqrt(np.linalg.eigvalsh(gram)[:, -1])
     np.testing.assert_allclose(norms._sqrt_lambda_max(gram), ref, rtol=1e-12)
+    # Small entries (the cubic's p below 1) and multiples of the identity (p = 0: one triple eigenvalue).
+    np.testing.assert_allclose(norms._sqrt_lambda_max(1e-6 * gram), 1e-3 * ref, rtol=1e-12)
+    scalar = np.arange(1.0, count + 1)[:, None, None] * np.eye(size)
+    np.testing.assert_allclose(norms._sqrt_lambda_max(scalar), np.sqrt(np.arange(1.0, count + 1)), rtol=1e-14)
 
 
 def test_hamiltonian_with_feedthrough_has_its_axis_eigenvalues_at_the_level_crossings() -> None:
