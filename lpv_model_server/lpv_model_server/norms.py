@@ -746,7 +746,7 @@ def _sqrt_lambda_max(gram: ComplexArray) -> FloatArray:
         p2 = (a0 * a0 + a1 * a1 + a2 * a2 + 2.0 * (s01 + s02 + s12)) / 6.0
         p = np.sqrt(p2)
         det = a0 * a1 * a2 + 2.0 * (e01 * e12 * np.conj(e02)).real - a0 * s12 - a1 * s02 - a2 * s01
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(invalid="ignore"):  # p = 0 (a multiple of I) only with det = 0: 0 / 0
             r = np.where(p > 0, det / (2.0 * p2 * p), 0.0)
         top = q + 2.0 * p * np.cos(np.arccos(np.clip(r, -1.0, 1.0)) / 3.0)
     else:
