@@ -542,3 +542,8 @@ def test_frequency_response_fast_values_on_the_modal_and_the_dense_path() -> Non
             ref = [np.linalg.svd(cm @ np.linalg.solve(1j * w * np.eye(am.shape[0]) - am, bm) + dm,
                                  compute_uv=False)[0] for w in omega]
             np.testing.assert_allclose(fr.fast(omega), ref, rtol=1e-9)
+
+
+def test_hinf_is_infinite_with_an_eigenvalue_exactly_on_the_shifted_axis(hinf_path: str) -> None:
+    # A - sigma I = [[0]]: not Hurwitz (an integrator), so the shifted Hinf norm is inf (eq. 10).
+    assert sigma_hinf_norm([[1.0]], [[1.0]], [[1.0]], sigma=1.0) == np.inf
