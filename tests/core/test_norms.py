@@ -547,3 +547,14 @@ def test_frequency_response_fast_values_on_the_modal_and_the_dense_path() -> Non
 def test_hinf_is_infinite_with_an_eigenvalue_exactly_on_the_shifted_axis(hinf_path: str) -> None:
     # A - sigma I = [[0]]: not Hurwitz (an integrator), so the shifted Hinf norm is inf (eq. 10).
     assert sigma_hinf_norm([[1.0]], [[1.0]], [[1.0]], sigma=1.0) == np.inf
+
+
+def test_sqrt_lambda_max_of_repeated_eigenvalues_stays_finite() -> None:
+    # Unitary rotations of diag(2, 1, 1) and diag(2, 2, 1) (30 of each: the cubic's branch): the cubic's
+    # r is exactly 1 or -1, which rounding pushes past +-1 in about half of them; the clip keeps arccos
+    # defined.  Largest eigenvalue 2; for a double top eigenvalue the accuracy is about sqrt(eps).
+    rng = np.random.default_rng(3)
+    for diag in ([2.0, 1.0, 1.0], [2.0, 2.0, 1.0]):
+        q, _ = np.linalg.qr(rng.standard_normal((30, 3, 3)) + 1j * rng.standard_normal((30, 3, 3)))
+        gram = q @ np.diag(diag) @ np.conj(np.swapaxes(q, -1, -2))
+        np.testing.assert_allclose(norms._sqrt_lambda_max(gram), np.sqrt(2.0), rtol=1e-8)
