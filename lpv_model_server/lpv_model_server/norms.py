@@ -380,7 +380,8 @@ def _sv_max_diag(poles: ComplexArray, cf: ComplexArray, bf: ComplexArray, omega:
 def _imag_axis_frequencies(ham: NDArray[Any]) -> FloatArray:
     """Non-negative frequencies of the (numerically) imaginary eigenvalues of a batch of Hamiltonians.
 
-    Returns an array (P, 2N) with NaN where an eigenvalue is not on the axis.
+    An eigenvalue ``lambda`` of ``H`` counts as imaginary when ``|Re lambda| <= 1e-7 |lambda| +
+    1e-12 ||H||_F``.  Returns an array (P, 2N) with NaN where an eigenvalue is not on the axis.
     """
     ev = np.linalg.eigvals(ham) if ham.shape[0] > 1 else scipy.linalg.eigvals(ham[0], check_finite=False)[None]
     scale = np.linalg.norm(ham, ord="fro", axis=(-2, -1))[:, None]
@@ -436,6 +437,9 @@ def pole_residue_hinf(poles: ComplexArray, gammas: ComplexArray, betas: ComplexA
                       tol: float = 1e-10, max_iter: int = 50) -> FloatArray:
     """Hinf norms of a batch of pole-residue systems ``sum_t gamma_t beta_t / (s + sigma - p_t)``.
 
+    Each system is real: its terms come in conjugate pairs (or are real), so that ``|G(-j w)| =
+    |G(j w)|`` and only frequencies ``w >= 0`` are searched.
+
     Parameters
     ----------
     poles : (P, T) complex
@@ -454,8 +458,12 @@ def pole_residue_hinf(poles: ComplexArray, gammas: ComplexArray, betas: ComplexA
     ps = poles - sigma
     unstable = np.any(ps.real >= 0, axis=1)
     cf, bf = _reduce_terms(gammas, betas)
-    w0 = _initial_frequencies(ps)
-    lb = _sv_max_diag(ps, cf, bf, w0).max(axis=1)
+    # The initial bound of the stable systems only: a pole on the shifted axis would divide by zero
+    # at its own frequency (and the SVD of an infinite response fails); such a system is inf anyway.
+    lb = np.zeros(poles.shape[0])
+    left = ~unstable
+    if np.any(left):
+        lb[left] = _sv_max_diag(ps[left], cf[left], bf[left], _initial_frequencies(ps[left])).max(axis=1)
     stable = ~unstable & (lb > 0)
 
     def ham(gamma: FloatArray, active: NDArray[np.bool_]) -> NDArray[Any]:
@@ -738,7 +746,7 @@ def _sqrt_lambda_max(gram: ComplexArray) -> FloatArray:
         p2 = (a0 * a0 + a1 * a1 + a2 * a2 + 2.0 * (s01 + s02 + s12)) / 6.0
         p = np.sqrt(p2)
         det = a0 * a1 * a2 + 2.0 * (e01 * e12 * np.conj(e02)).real - a0 * s12 - a1 * s02 - a2 * s01
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(invalid="ignore"):  # p = 0 (a multiple of I) only with det = 0: 0 / 0
             r = np.where(p > 0, det / (2.0 * p2 * p), 0.0)
         top = q + 2.0 * p * np.cos(np.arccos(np.clip(r, -1.0, 1.0)) / 3.0)
     else:

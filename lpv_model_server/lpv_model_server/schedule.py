@@ -150,9 +150,7 @@ class LpvGrid:
         object.__setattr__(self, "mode_names", names)
         object.__setattr__(self, "modes", modes)
         object.__setattr__(self, "provenance", dict(self.provenance))
-        stacks = {k: getattr(self.models, k) for k in ("a", "b", "e", "c", "d")}
-        for arr in stacks.values():
-            arr.setflags(write=False)
+        stacks = {k: getattr(self.models, k) for k in ("a", "b", "e", "c", "d")}  # fresh stacked copies
         # For evaluate(): all five matrices of each point side by side in one row, and the slopes
         # of every interval computed once, so that one interpolation is two vector operations.
         q = len(self.models)
@@ -164,7 +162,7 @@ class LpvGrid:
             span = np.diff(self.models.parameter)[:, None]
             # Huge finite entries may overflow here: the slopes are then inf, which the server's
             # check (serving.check_servable) reports for the file instead of a warning here.
-            with np.errstate(over="ignore", invalid="ignore"):
+            with np.errstate(over="ignore"):  # finite entries: no 0/0 or inf - inf here
                 dflat = (flat[1:] - flat[:-1]) / span
         else:
             dflat = np.zeros((1, flat.shape[1]))

@@ -144,7 +144,15 @@ def test_batched_modal_distances_match_python_control_loop(metric: str) -> None:
     m1 = modal_form(StateSpaceModel(a1, b1, c1))
     m2 = modal_form(StateSpaceModel(a2, b1, c1))
     sigma = max(float(np.max(m.eigenvalues.real)) for m in (m1, m2)) + 0.5
-    dist = modal_distances(m1, m2, metric=metric, sigma=sigma)
+    _assert_pair_distances(modal_distances(m1, m2, metric=metric, sigma=sigma), m1, m2, metric, sigma)
+
+
+def _assert_pair_distances(dist: np.ndarray, m1, m2, metric: str, sigma: float, inputs: str = "control") -> None:
+    """Every entry of ``dist`` against python-control's norm of the shifted error system (``inputs`` to y)."""
+    def drive(mm):
+        m = mm.model
+        return {"control": m.b, "disturbance": m.e, "all": np.hstack([m.b, m.e])}[inputs]
+
     for j in range(m1.n_modes):
         for k in range(m2.n_modes):
             if m1.block_sizes[j] != m2.block_sizes[k]:
@@ -154,11 +162,82 @@ def test_batched_modal_distances_match_python_control_loop(metric: str) -> None:
             # Error system G_j - G_k of eq. (12), shifted: built and measured by python-control.
             aerr = scipy.linalg.block_diag(m1.model.a[sj, sj], m2.model.a[sk, sk]) - sigma * np.eye(
                 m1.block_sizes[j] + m2.block_sizes[k])
-            berr = np.vstack([m1.model.b[sj], m2.model.b[sk]])
+            berr = np.vstack([drive(m1)[sj], drive(m2)[sk]])
             cerr = np.hstack([m1.model.c[:, sj], -m2.model.c[:, sk]])
             sys = control.ss(aerr, berr, cerr, 0)
             ref = control.norm(sys, 2) if metric == "h2" else control.linfnorm(sys, tol=1e-12)[0]
             assert dist[j, k] == pytest.approx(ref, rel=1e-6 if metric == "hinf" else 1e-9)
+
+
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+def test_modal_distances_with_more_inputs_and_outputs_than_error_terms_and_the_default_shift(metric: str) -> None:
+    # Six inputs and six outputs: more than the four pole terms of a pair's error system, so the Hinf
+    # path reduces both sides by QR (the same singular values); a stable pair, so the default sigma = 0.
+    rng = np.random.default_rng(21)
+    n = 6
+    a1 = rng.standard_normal((n, n)) / np.sqrt(n)
+    a1 -= (np.max(np.linalg.eigvals(a1).real) + 0.4) * np.eye(n)
+    b, c = rng.standard_normal((n, 6)), rng.standard_normal((6, n))
+    m1 = modal_form(StateSpaceModel(a1, b, c))
+    m2 = modal_form(StateSpaceModel(a1 + 0.05 * rng.standard_normal((n, n)), b, c))
+    _assert_pair_distances(modal_distances(m1, m2, metric=metric), m1, m2, metric, 0.0)  # type: ignore[arg-type]
+
+
+def test_h2_controllability_form_empty_and_one_state_systems() -> None:
+    # Fewer outputs than inputs: the controllability Gramian of eq. (9) is used; reference the
+    # observability Gramian by scipy (the dual form) and python-control.
+    rng = np.random.default_rng(8)
+    n = 7
+    a = rng.standard_normal((n, n)) / np.sqrt(n)
+    a -= (np.max(np.linalg.eigvals(a).real) - 0.2) * np.eye(n)  # one eigenvalue at +0.2: unstable
+    b, c = rng.standard_normal((n, 4)), rng.standard_normal((2, n))
+    sigma = 0.9
+    ash = a - sigma * np.eye(n)
+    q = scipy.linalg.solve_continuous_lyapunov(ash.T, -c.T @ c)
+    assert sigma_h2_norm(a, b, c, sigma=sigma) == pytest.approx(np.sqrt(np.trace(b.T @ q @ b)), rel=1e-9)
+    assert sigma_h2_norm(a, b, c, sigma=sigma) == pytest.approx(control.norm(control.ss(ash, b, c, 0), 2), rel=1e-8)
+    # No state, no input or no output: G = 0.
+    assert sigma_h2_norm(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((3, 0))) == 0.0
+    assert sigma_h2_norm(-np.eye(2), np.zeros((2, 0)), np.ones((3, 2))) == 0.0
+    assert sigma_h2_norm(np.eye(2), np.zeros((2, 0)), np.ones((3, 2))) == 0.0  # unstable, but G = 0
+    assert sigma_h2_norm(-np.eye(2), np.ones((2, 2)), np.zeros((0, 2))) == 0.0
+    # One state, closed form: ||b c / (s + 2)||_2 = |b c| / sqrt(2 * 2).
+    assert sigma_h2_norm([[-2.0]], [[3.0]], [[1.0]]) == pytest.approx(1.5, rel=1e-14)
+    # A - sigma I with an eigenvalue exactly on the axis (1 - 1 = 0): not Hurwitz, the norm is inf.
+    assert sigma_h2_norm([[1.0]], [[1.0]], [[1.0]], sigma=1.0) == np.inf
+
+
+def test_pole_residue_h2_is_infinite_unless_every_pole_lies_left_of_the_shift() -> None:
+    # G(s) = 1 / (s - p): ||G(s + sigma)||_2 = 1 / sqrt(2 (sigma - p)) for p < sigma (closed form).
+    one = np.ones((1, 1, 1), dtype=complex)
+    assert norms.pole_residue_h2(np.array([-1.5 + 0j]), one[0], one[0], sigma=0.5) == pytest.approx(0.5, rel=1e-14)
+    for p in (0.5, 0.7):  # on the shifted axis, and right of it
+        assert norms.pole_residue_h2(np.array([p + 0j]), one[0], one[0], sigma=0.5) == np.inf
+
+
+def test_modal_distances_name_the_model_whose_mode_reaches_the_shift() -> None:
+    # Modes -1 +- 2j and 0.5 +- 3j (exact in modal form): sigma = 0.5 equals the top real part.
+    a = np.array([[0.5, 3.0, 0, 0], [-3.0, 0.5, 0, 0], [0, 0, -1.0, 2.0], [0, 0, -2.0, -1.0]])
+    rng = np.random.default_rng(2)
+    b, c = rng.standard_normal((4, 2)), rng.standard_normal((3, 4))
+    unstable = modal_form(StateSpaceModel(a, b, c))
+    stable = modal_form(StateSpaceModel(a - np.eye(4), b, c))
+    message = (r"^{}: largest modal real part 0\.5 is not below sigma = 0\.5; "
+               r"the sigma-shifted norm is not defined$")
+    with pytest.raises(InvalidValueError, match=message.format("first model")):
+        modal_distances(unstable, stable, sigma=0.5)
+    with pytest.raises(InvalidValueError, match=message.format("second model")):
+        modal_distances(stable, unstable, sigma=0.5)
+    assert np.all(np.isfinite(modal_distances(stable, unstable, sigma=0.5 + 1e-9)))
+    with pytest.raises(InvalidValueError, match=r"^metric='h3'; expected 'h2' or 'hinf'$"):
+        modal_distances(stable, stable, metric="h3")  # type: ignore[arg-type]
+    with pytest.raises(InvalidValueError, match=r"^inputs='both'; expected 'control', 'disturbance' or 'all'$"):
+        modal_distances(stable, stable, inputs="both")  # type: ignore[arg-type]
+    p, g, bv = stable.eigenvalues, *norms.modal_block_vectors(stable)[::-1]
+    sizes = np.asarray(stable.block_sizes)
+    with pytest.raises(InvalidValueError, match=r"^metric='h3'; expected 'h2' or 'hinf'$"):
+        norms.mode_distance_matrix(p, g, bv, sizes, p, g, bv, sizes, metric="h3", sigma=0.0,  # type: ignore[arg-type]
+                                   tol=1e-10)
 
 
 def test_modal_distances_reject_too_small_sigma() -> None:
@@ -319,3 +398,163 @@ def test_hinf_badly_scaled_states(hinf_path: str) -> None:
     a_s, b_s, c_s = a * s[None, :] / s[:, None], b / s[:, None], c * s[None, :]
     ref = _linfnorm(a, b, c, d)
     assert sigma_hinf_norm(a_s, b_s, c_s, d) == pytest.approx(ref, rel=1e-8)
+
+
+def test_pole_residue_hinf_closed_form_zero_system_exact_tolerance_and_non_convergence() -> None:
+    # G(s) = 1 / (s^2 + 2 zeta w s + w^2) as the terms r / (s - p) + conj(r) / (s - conj(p)),
+    # r = 1 / (p - conj(p)); its peak is 1 / (2 zeta w^2 sqrt(1 - zeta^2)) (closed form, zeta < 1/sqrt 2).
+    # The second system of the batch has zero residues: its norm is exactly 0.
+    zeta, w = 0.05, 4.0
+    p = -zeta * w + 1j * w * np.sqrt(1 - zeta**2)
+    r = 1.0 / (p - np.conj(p))
+    poles = np.array([[p, np.conj(p)], [p, np.conj(p)]])
+    gammas = np.array([[[r], [np.conj(r)]], [[0.0], [0.0]]], dtype=complex)
+    betas = np.ones((2, 2, 1), dtype=complex)
+    peak = 1.0 / (2 * zeta * w**2 * np.sqrt(1 - zeta**2))
+    out = norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0)  # default tol 1e-10
+    assert out[0] == pytest.approx(peak, rel=3e-10) and out[0] <= peak * (1 + 1e-13) and out[1] == 0.0
+    # A tolerance of 0 (or below rounding) still terminates: the iteration stops when the bound
+    # cannot improve, although rounding leaves eigenvalues of H(gamma) on the axis.
+    for tol in (0.0, 1e-16):
+        assert norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0, tol=tol)[0] == pytest.approx(peak, rel=1e-12)
+    with pytest.raises(ConvergenceError, match=r"^Hinf iteration \(Bruinsma-Steinbuch\) did not converge for 1 "
+                                               r"system\(s\) in 0 iterations at tol=1e-10$"):
+        norms.pole_residue_hinf(poles, gammas, betas, sigma=0.0, max_iter=0)
+
+
+def test_pole_residue_hinf_of_batches_with_unstable_and_zero_systems() -> None:
+    # Per system: inf when a pole lies at or right of sigma, 0 for zero residues, the closed form
+    # 1 / |Re p| of one real pole p < 0 (G = 1 / (s - p), peak at w = 0) otherwise; 3 systems of 2 terms.
+    poles = np.array([[-2.0, -3.0], [0.5, -1.0], [-1.0, -4.0]], dtype=complex)
+    gammas = np.array([[[1.0], [0.0]], [[1.0], [1.0]], [[0.0], [0.0]]], dtype=complex)
+    betas = np.ones((3, 2, 1), dtype=complex)
+    out = norms.pole_residue_hinf(poles, gammas, betas, sigma=0.5)
+    assert out[0] == pytest.approx(1.0 / 2.5, rel=1e-9) and out[1] == np.inf and out[2] == 0.0
+    # Nothing to iterate on: every system unstable, or every one zero.
+    assert norms.pole_residue_hinf(poles, gammas, betas, sigma=-2.0).tolist() == [np.inf] * 3
+    assert norms.pole_residue_hinf(poles[2:], gammas[2:], betas[2:], sigma=0.0).tolist() == [0.0]
+
+
+def test_modal_poles_residues_of_a_block_range_reproduce_its_transfer_functions() -> None:
+    # Blocks 1..2 of a modal model: terms (lambda, conj lambda) per mode, owned by that mode, whose sum
+    # gamma beta / (s - p) is C_j (s I - A_j)^-1 B_j of those blocks (the resolvent, by numpy), at s = 0.3 + 2j.
+    rng = np.random.default_rng(4)
+    a, b, c, _ = random_system(rng, 7)
+    mm = modal_form(StateSpaceModel(a, b, c))
+    poles, gammas, betas, owner = norms.modal_poles_residues(mm, blocks=slice(1, 3))
+    lam = mm.eigenvalues[1:3]
+    np.testing.assert_array_equal(poles, np.stack([lam, lam.conj()], axis=1).reshape(-1))
+    np.testing.assert_array_equal(owner, [1, 1, 2, 2])
+    s = 0.3 + 2.0j
+    idx = np.r_[mm.block(1), mm.block(2)]
+    m = mm.model
+    ref = m.c[:, idx] @ np.linalg.solve(s * np.eye(idx.size) - m.a[np.ix_(idx, idx)], m.b[idx])
+    got = np.einsum("tr,t,tk->rk", gammas, 1.0 / (s - poles), betas)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+def test_imaginary_axis_test_is_relative_to_the_eigenvalue_plus_a_slack_of_the_hamiltonian_norm() -> None:
+    # An eigenvalue counts as imaginary when |Re| <= 1e-7 |lambda| + 1e-12 ||H||_F (per matrix of the
+    # batch); diagonal matrices, so the eigenvalues are the entries.
+    batch = np.array([np.diag([5e-7 + 10j, 1e-3 + 10j]),  # 5e-7 <= 1e-6 + 1e-11: on; 1e-3 is off
+                      np.diag([0.0, 1j]),                  # 0 <= 0 + 1e-12: on (frequency 0)
+                      np.diag([1e-7, 1e6j])])              # 1e-7 <= 1e-14 + 1e-6: on (the slack)
+    got = norms._imag_axis_frequencies(batch)
+    np.testing.assert_array_equal(got, [[10.0, np.nan], [0.0, 1.0], [0.0, 1e6]])
+
+
+@pytest.mark.parametrize("inputs", ["disturbance", "all"])
+def test_modal_distances_of_the_disturbance_input_and_of_all_inputs(inputs: str) -> None:
+    # Two control inputs and three disturbance inputs: G_j from E or from [B E] (eq. 12 with that input).
+    rng = np.random.default_rng(13)
+    a, b, c, _ = random_system(rng, 6)
+    e = rng.standard_normal((6, 3))
+    m1 = modal_form(StateSpaceModel(a, b[:, :2], c, None, e))
+    m2 = modal_form(StateSpaceModel(a + 0.05 * rng.standard_normal((6, 6)), b[:, :2], c, None, e))
+    for metric in ("h2", "hinf"):
+        dist = modal_distances(m1, m2, metric=metric, inputs=inputs)  # type: ignore[arg-type]
+        _assert_pair_distances(dist, m1, m2, metric, 0.0, inputs)
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4])
+@pytest.mark.parametrize("count", [5, 30])
+def test_sqrt_lambda_max_matches_lapack(size: int, count: int) -> None:
+    # Closed forms (sizes 1, 2, and 3 for more than 24 matrices: the trigonometric cubic) against the
+    # largest eigenvalue by LAPACK's Hermitian solver; random complex Gram matrices G^H G.
+    rng = np.random.default_rng(size * 100 + count)
+    g = rng.standard_normal((count, 5, size)) + 1j * rng.standard_normal((count, 5, size))
+    gram = np.conj(np.swapaxes(g, -1, -2)) @ g
+    ref = np.sqrt(np.linalg.eigvalsh(gram)[:, -1])
+    np.testing.assert_allclose(norms._sqrt_lambda_max(gram), ref, rtol=1e-12)
+    # Small entries (the cubic's p below 1) and multiples of the identity (p = 0: one triple eigenvalue).
+    np.testing.assert_allclose(norms._sqrt_lambda_max(1e-6 * gram), 1e-3 * ref, rtol=1e-12)
+    scalar = np.arange(1.0, count + 1)[:, None, None] * np.eye(size)
+    np.testing.assert_allclose(norms._sqrt_lambda_max(scalar), np.sqrt(np.arange(1.0, count + 1)), rtol=1e-14)
+
+
+def test_hamiltonian_with_feedthrough_has_its_axis_eigenvalues_at_the_level_crossings() -> None:
+    # Boyd, Balakrishnan & Kabamba (1989): j w is an eigenvalue of H(g) iff g is a singular value of
+    # G(j w) = C (j w I - A)^-1 B + D (for g not a singular value of D).  Checked with numpy's dense
+    # eigenvalues and SVD, D != 0, at a level between ||D|| and the peak (python-control's linfnorm).
+    rng = np.random.default_rng(77)
+    n = 8
+    a, b, c, d = random_system(rng, n)
+    peak = _linfnorm(a, b, c, d)
+    dnorm = float(np.linalg.norm(d, 2))
+    g = dnorm + 0.7 * (peak - dnorm)
+    h = norms._FrequencyResponse(a, b, c, d).hamiltonian(g, np.empty((2 * n, 2 * n)))
+    ev = np.linalg.eigvals(h)
+    w = np.abs(ev[np.abs(ev.real) <= 1e-8 * np.abs(ev)].imag)
+    assert w.size >= 2
+    for wk in w:
+        sv = np.linalg.svd(c @ np.linalg.solve(1j * wk * np.eye(n) - a, b) + d, compute_uv=False)
+        assert float(np.min(np.abs(sv - g))) <= 1e-7 * g
+
+
+def test_modal_frequency_response_applies_v_inverse_and_v_to_complex_vectors() -> None:
+    # V holds LAPACK's right eigenvectors (a complex pair stored as the columns Re v, Im v); V^-1 r for
+    # a complex r (the residuals of the iterative refinement) against numpy's LU solve with V itself.
+    rng = np.random.default_rng(5)
+    n = 9
+    a, b, c, d = random_system(rng, n)
+    fr = norms._FrequencyResponse(a, b, c, d)
+    assert fr.modal and fr.pos.size > 0
+    v = fr.vr.astype(complex)
+    v[:, fr.pos] = fr.vr[:, fr.pos] + 1j * fr.vr[:, fr.pos + 1]
+    v[:, fr.pos + 1] = np.conj(v[:, fr.pos])
+    r = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
+    np.testing.assert_allclose(fr._v_inverse(r), np.linalg.solve(v, r), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(fr._v_times(r), v @ r, rtol=1e-12, atol=1e-12)
+
+
+def test_frequency_response_fast_values_on_the_modal_and_the_dense_path() -> None:
+    # sigma_max(C (j w I - A)^-1 B + D) by numpy (solve and SVD) at none, one and several frequencies,
+    # for a diagonalisable A (modal path) and a Jordan block (defective: batched dense solves).
+    rng = np.random.default_rng(6)
+    a, b, c, d = random_system(rng, 5)
+    jordan = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]])
+    cases = [(a, b, c, d, True), (jordan, b[:3], c[:, :3], d, False)]
+    for am, bm, cm, dm, modal in cases:
+        fr = norms._FrequencyResponse(am, bm, cm, dm)
+        assert fr.modal is modal
+        assert fr.fast(np.zeros(0)).shape == (0,)
+        for omega in (np.array([0.7]), np.array([0.0, 0.5, 2.0, 9.0])):
+            ref = [np.linalg.svd(cm @ np.linalg.solve(1j * w * np.eye(am.shape[0]) - am, bm) + dm,
+                                 compute_uv=False)[0] for w in omega]
+            np.testing.assert_allclose(fr.fast(omega), ref, rtol=1e-9)
+
+
+def test_hinf_is_infinite_with_an_eigenvalue_exactly_on_the_shifted_axis(hinf_path: str) -> None:
+    # A - sigma I = [[0]]: not Hurwitz (an integrator), so the shifted Hinf norm is inf (eq. 10).
+    assert sigma_hinf_norm([[1.0]], [[1.0]], [[1.0]], sigma=1.0) == np.inf
+
+
+def test_sqrt_lambda_max_of_repeated_eigenvalues_stays_finite() -> None:
+    # Unitary rotations of diag(2, 1, 1) and diag(2, 2, 1) (30 of each: the cubic's branch): the cubic's
+    # r is exactly 1 or -1, which rounding pushes past +-1 in about half of them; the clip keeps arccos
+    # defined.  Largest eigenvalue 2; for a double top eigenvalue the accuracy is about sqrt(eps).
+    rng = np.random.default_rng(3)
+    for diag in ([2.0, 1.0, 1.0], [2.0, 2.0, 1.0]):
+        q, _ = np.linalg.qr(rng.standard_normal((30, 3, 3)) + 1j * rng.standard_normal((30, 3, 3)))
+        gram = q @ np.diag(diag) @ np.conj(np.swapaxes(q, -1, -2))
+        np.testing.assert_allclose(norms._sqrt_lambda_max(gram), np.sqrt(2.0), rtol=1e-8)
