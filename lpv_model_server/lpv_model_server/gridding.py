@@ -960,8 +960,8 @@ class _Ahead:
       ``(i, k)`` for most ``i < k``, nearly all of them rejected by their first points, at bounds
       below ``delta`` once it has found one span.  A stage: every ``(i, k')``, ``i < k'``, for the
       next ``k'`` up to :data:`SPANS_PER_STAGE` spans, each only to :data:`OPTIMAL_DEPTH` batches of
-      points; the spans these do not decide at the bound asked (the few that may win) are then
-      checked whole at that bound in a second map, as the client's checker would.
+      points; the spans these do not decide at the bound asked (the few that may win) are checked
+      here, as in process.
     * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
       ``i``, at ``delta``.  A stage: ``(i, k)`` to ``(i, k + w - 1)`` whole, ``w`` twice the longest
       span asked about so far (at least two per part).
@@ -974,7 +974,7 @@ class _Ahead:
     Parameters
     ----------
     checker : _Spans
-        The client's checker (its ``answer`` decides from the profiles the workers compute).
+        The client's checker (its ``answer`` decides; it checks what the profiles leave open).
     delta : float
         The criterion's bound.
     executor : Executor
@@ -998,8 +998,8 @@ class _Ahead:
         #: The dynamic programme's counts of retained points (its own list, set by :func:`_optimal`).
         self.count: list[int] = []
         self.cache: dict[tuple[int, int], Any] = {}
-        #: Spans asked about, and how many of them the stage's profiles left open (checked whole in a second map).
-        self.asked = self.checked_open = 0
+        #: Spans asked about, and how many of them the client checked itself (profiles that did not decide).
+        self.asked = self.checked_here = 0
 
     def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
         i, k = asked[0]
@@ -1025,20 +1025,19 @@ class _Ahead:
                     break
         return keys + [s for s in asked if s not in set(keys)]
 
-    def _map(self, spans: Sequence[tuple[int, int]], **how: Any) -> dict[tuple[int, int], Any]:
-        """``task`` of ``spans`` on the workers, one map: the spans dealt out to the parts in turn (a
-        stage's spans grow longer, and dearer: an admissible span costs its length, from first to last,
-        so consecutive slices would leave one task with most of the work)."""
-        n = len(self.executor.parts(len(spans)))
-        groups = [list(spans[q::n]) for q in range(n)]
-        res = self.executor.map(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
-        return {s: pr for group, got in zip(groups, res, strict=True) for s, pr in zip(group, got, strict=True)}
-
     def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
         if any(s not in self.cache for s in asked):
+            keys = self._keys(asked)
+            # Spans dealt out to the parts in turn: a stage's spans grow longer (and dearer: an
+            # admissible span costs its length) from first to last, so consecutive slices would
+            # leave one task with most of the work.
+            n = len(self.executor.parts(len(keys)))
+            groups = [keys[q::n] for q in range(n)]
             how = {} if self.task is _pair_norms else {
                 "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
-            self.cache = self._map(self._keys(asked), **how)
+            res = self.executor.map(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
+            self.cache = {s: pr for group, got in zip(groups, res, strict=True)
+                          for s, pr in zip(group, got, strict=True)}
         return [self.cache[s] for s in asked]
 
     def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
@@ -1054,13 +1053,9 @@ class _Ahead:
             else:
                 out[s] = ans
         if open_:
-            # What the client's checker would compute for them (whole profiles at ``delta``), on the workers.
-            for s, pr in self._map(open_, bound=delta, depth=None).items():
-                ans = self.checker.answer(pr, delta)
-                assert ans is not None  # a whole profile decides at its own bound
-                out[s] = ans
+            out.update(self.checker.admissible(open_, delta))
         self.asked += len(spans)
-        self.checked_open += len(open_)
+        self.checked_here += len(open_)
         return {s: out[s] for s in spans}
 
     def pair(self, i: int, k: int) -> float:

@@ -312,10 +312,6 @@ def test_grid_reduction_search_on_workers_equals_in_process(local_pair: tuple[Ex
     from lpv_model_server import gridding
 
     monkeypatch.setattr(gridding, "SPANS_PER_STAGE", 60)
-    maps: list[dict[str, object]] = []  # the keyword arguments of every map of the search
-    to_workers = gridding._Ahead._map
-    monkeypatch.setattr(gridding._Ahead, "_map", lambda self, spans, **how: maps.append(how) or to_workers(
-        self, spans, **how))
     ex, calls = local_pair
     ms, _ = smooth_set(p=40, m=4, unstable_mode=True)
     aligned = _in_process(align_modes, ms, metric=metric)
@@ -327,8 +323,6 @@ def test_grid_reduction_search_on_workers_equals_in_process(local_pair: tuple[Ex
     assert 2 < len(ref.retained) < len(ms) - 5 and ref.evaluated  # a search that had something to decide
     stages = [total for stage, done, total in calls if stage == "grid reduction" and done == total]
     assert len(stages) >= (3 if criterion == "optimal" else 2)  # several stages of tasks, not one
-    if criterion == "optimal":  # the spans a stage's first points leave open are checked whole on the workers too
-        assert any(how["depth"] is None and float(how["bound"]) <= delta for how in maps)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
