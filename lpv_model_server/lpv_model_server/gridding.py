@@ -998,8 +998,6 @@ class _Ahead:
         #: The dynamic programme's counts of retained points (its own list, set by :func:`_optimal`).
         self.count: list[int] = []
         self.cache: dict[tuple[int, int], Any] = {}
-        #: Spans asked about, and how many of them the client checked itself (profiles that did not decide).
-        self.asked = self.checked_here = 0
 
     def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
         i, k = asked[0]
@@ -1054,8 +1052,6 @@ class _Ahead:
                 out[s] = ans
         if open_:
             out.update(self.checker.admissible(open_, delta))
-        self.asked += len(spans)
-        self.checked_here += len(open_)
         return {s: out[s] for s in spans}
 
     def pair(self, i: int, k: int) -> float:
