@@ -49,6 +49,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -175,13 +176,13 @@ def _check_spectrum(lam: ComplexArray, heads: NDArray[np.intp], s_h: FloatArray,
     """
     mag = np.abs(lam)
     lh = lam[heads]
-    sep = np.abs(lh[:, None] - lam[None, :])
+    sep = np.abs(lh[:, None] - lam)
     sep[np.arange(heads.size), heads] = np.inf
     tol = repeat_tol * np.maximum(mag[heads], 1e-12 * max(float(mag.max()), 1e-300))
-    bad = np.flatnonzero((s_h * cond_limit < 1.0) | (sep.min(axis=1) <= tol))
-    if bad.size == 0:
+    bad = (s_h * cond_limit < 1.0) | (sep.min(axis=1) <= tol)
+    if not bad.any():
         return
-    k = int(bad[0])  # the first eigenvalue (in LAPACK's order) that fails either test is the one reported
+    k = int(np.argmax(bad))  # the first eigenvalue (in LAPACK's order) that fails either test is the one reported
     cond = 1.0 / max(float(s_h[k]), 1e-300)
     if cond > cond_limit:
         raise ModalFormError(
@@ -208,12 +209,6 @@ def _rigid_selection(pair: NDArray[np.bool_], part: FloatArray, n_rigid: int, wh
     raise ModalFormError(f"{where}cannot pick {n_rigid} rigid-body eigenvalues without splitting a complex pair")
 
 
-@functools.lru_cache(maxsize=64)
-def _mode_state_names(real: tuple[bool, ...]) -> tuple[str, ...]:
-    """Modal state names, block after block: ``mode<j>`` for a real mode, ``mode<j>_re, mode<j>_im`` for a pair."""
-    return tuple(name for j, r in enumerate(real) for name in ((f"mode{j}",) if r else (f"mode{j}_re", f"mode{j}_im")))
-
-
 @functools.lru_cache(maxsize=32)
 def _workspace(n: int) -> int:
     """LAPACK workspace for :func:`_eigen` at order ``n``: the larger of dgeev's (right vectors) and dgetri's
@@ -223,6 +218,16 @@ def _workspace(n: int) -> int:
     getri, info_getri = scipy.linalg.lapack.dgetri_lwork(n)
     sizes = [int(np.real(x)) for x, info in ((geev, info_geev), (getri, info_getri)) if info == 0]
     return max(4 * n, 1, *sizes)
+
+
+def _inverse(m: FloatArray, lwork: int) -> FloatArray | None:
+    """``m^-1`` by LAPACK's dgetrf and dgetri (``lwork`` dgetri's workspace; no wrapper checks, which cost
+    more than the inverse of a small matrix), or ``None`` if ``m`` is exactly singular."""
+    lu, piv, info = scipy.linalg.lapack.dgetrf(m)
+    if info != 0:
+        return None
+    inv, info = scipy.linalg.lapack.dgetri(lu, piv, lwork=lwork)
+    return inv if info == 0 else None
 
 
 def _eigen(a: FloatArray, where: str) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -240,10 +245,8 @@ def _eigen(a: FloatArray, where: str) -> tuple[FloatArray, FloatArray, FloatArra
     wr, wi, _vl, p, info = scipy.linalg.lapack.dgeev(a, compute_vl=0, compute_vr=1, lwork=_workspace(a.shape[0]))
     if info != 0:
         raise ModalFormError(f"{where}the eigenvalue problem did not converge (LAPACK dgeev info = {info})")
-    lu, piv, info = scipy.linalg.lapack.dgetrf(p)
-    if info == 0:
-        q, info = scipy.linalg.lapack.dgetri(lu, piv, lwork=_workspace(a.shape[0]))
-    if info != 0:
+    q = _inverse(p, _workspace(a.shape[0]))
+    if q is None:
         raise ModalFormError(f"{where}the eigenvectors are linearly dependent (a defective eigenvalue); the model "
                              "cannot be block-diagonalised")
     return wr, wi, p, q
@@ -258,27 +261,67 @@ def _odd_factor(v: ComplexArray) -> complex:
     return -rot if ref[int(np.argmax(np.abs(ref)))] < 0 else rot
 
 
-def _normalising_factors(beta: ComplexArray, gamma: ComplexArray,
-                         real: NDArray[np.bool_]) -> tuple[ComplexArray, NDArray[np.bool_]]:
+class _Layout(NamedTuple):
+    """Where the aeroelastic blocks of one sequence of block kinds go, after the rigid states (arrays read-only).
+
+    A block's states are P's columns ``idx = repeat(k, size) + offset`` (a pair's ``k, k + 1``, a real mode's
+    ``k``) and, swapped, ``idx_sw = repeat(k + pair, size) - offset``; :func:`modal_form` combines them with
+    ``sign``.
+    """
+
+    size: NDArray[np.intp]    # (m,) 1 for a real mode, 2 for a pair
+    offset: NDArray[np.intp]  # (n - n_rigid,) 0 on a block's first state, 1 on a pair's second
+    sign: FloatArray          # (n - n_rigid,) -1 on a pair's first state, +1 on its second, 0 on a real mode
+    pairs: NDArray[np.intp]   # the pairs among the m blocks
+    diag: NDArray[np.intp]    # (n - n_rigid,) flat indices in the (n, n) state matrix of the blocks' diagonals
+    upper: NDArray[np.intp]   # flat index of each pair's entry (first, second) ...
+    lower: NDArray[np.intp]   # ... and (second, first)
+    names: tuple[str, ...]    # modal state names, block after block: mode<j>, or mode<j>_re and mode<j>_im
+
+
+@functools.lru_cache(maxsize=64)
+def _layout(real_key: bytes, n_rigid: int) -> _Layout:
+    """The :class:`_Layout` of the blocks whose kinds are ``real_key`` (``real.tobytes()``: one byte per block,
+    1 for a real mode) after ``n_rigid`` rigid states.  Grid points share layouts, so this is cached."""
+    real = np.frombuffer(real_key, dtype=np.bool_)
+    size = np.where(real, 1, 2)
+    first = np.cumsum(size) - size  # first state of each block, counted after the rigid ones
+    offset = np.arange(int(size.sum())) - np.repeat(first, size)
+    sign = (2.0 * offset - 1.0) * np.repeat(~real, size)
+    n = n_rigid + offset.size
+    pf = n_rigid + first[~real]
+    names = tuple(name for j, r in enumerate(real.tolist())
+                  for name in ((f"mode{j}",) if r else (f"mode{j}_re", f"mode{j}_im")))
+    out = _Layout(size, offset, sign, np.flatnonzero(~real), np.arange(n_rigid, n) * (n + 1), pf * (n + 1) + 1,
+                  pf * (n + 1) + n, names)
+    for arr in out[:-1]:
+        arr.setflags(write=False)
+    return out
+
+
+def _normalising_factors(xk: FloatArray, xm: FloatArray, out_sq: FloatArray) -> tuple[ComplexArray, NDArray[np.bool_]]:
     """The factor ``f_k`` of each mode's right eigenvector (``v' = f v``, ``w' = w / f``) that fixes its basis
     freedom per the module's normalisation, and the modes without input or output (``odd``), whose factor
     :func:`_odd_factor` gives instead.
 
-    ``beta = w [B E]`` (m, nu + nw) and ``gamma = C v`` (ny, m) of each mode (``w v = 1``), ``real`` (m,) true for
-    a real mode.  Since ``beta' = beta / f``: ``|f| = sqrt(|[B E]_j| / |C_j|)`` balances the block's input rows
-    (``2 |beta|`` for a pair, ``|beta|`` for a real mode) against its output columns, and the phase makes
-    ``sum(beta'^2)`` real positive with the largest input entry positive.
+    Before scaling (``f = 1``) a pair's input rows are ``[2 Re beta; -2 Im beta] = [xk; xm]``, the rows ``k`` and
+    ``k + 1`` of ``Q [B E]``, and a real mode's is ``xk`` (its ``xm`` is zero): ``xk, xm`` (m, nu + nw).  ``out_sq``
+    (m,) is the squared norm of its output columns.  Scaling by ``f`` divides the rows by ``|f|`` and multiplies
+    the columns by it, so ``|f| = sqrt(|[xk; xm]| / |C_j|)`` balances them; with ``beta ~ xk - j xm``, the phase
+    makes ``sum(beta'^2)`` real positive with the largest input entry positive.
     """
-    nb = np.sqrt(np.einsum("ij,ij->i", beta, beta.conj()).real)
-    ng = np.sqrt(np.einsum("ij,ij->j", gamma, gamma.conj()).real)
-    in_norm = np.where(real, nb, 2.0 * nb)
+    kk, mm, km = (np.einsum("ij,ij->i", x, y) for x, y in ((xk, xk), (xm, xm), (xk, xm)))
+    in_norm, ng = np.sqrt(kk + mm), np.sqrt(out_sq)
     odd = in_norm * ng <= 1e-14 * np.maximum(np.maximum(in_norm, ng), 1e-300) ** 2
     scale = np.sqrt(in_norm / np.where(odd, 1.0, ng))  # ng > 0 where not odd
-    # a real mode's sum(beta^2) is real and >= 0 (angle 0), so its rotation is 1 (its sign the only freedom)
-    rot = np.exp(0.5j * np.angle(np.einsum("ij,ij->i", beta, beta)))
-    ref_rot = (beta / rot[:, None]).real
-    top = ref_rot[np.arange(ref_rot.shape[0]), np.argmax(np.abs(ref_rot), axis=1)]
-    return np.where(top < 0, -rot, rot) * scale, odd
+    # sum(beta^2) ~ kk - mm - 2j km, so the rotation is exp(j half) with half its half angle; a real mode's
+    # (km = mm = 0) is 1, its sign the only freedom.  Re(beta / rot) ~ xk cos(half) - xm sin(half).
+    half = 0.5 * np.arctan2(-2.0 * km, kk - mm)
+    cos, sin = np.cos(half), np.sin(half)
+    ref = xk * cos[:, None] - xm * sin[:, None]
+    top = ref[np.arange(ref.shape[0]), np.argmax(np.abs(ref), axis=1)]
+    scale[top < 0] *= -1.0
+    return (cos + 1j * sin) * scale, odd
 
 
 @single_blas_thread
@@ -316,102 +359,96 @@ def modal_form(model: StateSpaceModel, *, rigid_states: Sequence[int] = (), para
     a = model.a
     n = a.shape[0]
     rigid = list(rigid_states)
+    nr = len(rigid)
     wr, wi, p, q = _eigen(a, where)
     lam = wr + 1j * wi
     # One head per real mode or conjugate pair (the pair's upper member k, stored first by LAPACK, with its
     # mate k + 1; a real mode is its own mate): v = p_k + j p_(k+1), w = (q_k - j q_(k+1)) / 2 (v = p_k, w = q_k
     # if real), see _eigen.  Everything below works on P and Q's columns and rows.
-    heads = np.flatnonzero(wi >= 0)
+    heads = np.nonzero(wi >= 0)[0]
     pair = wi[heads] > 0
     mate = heads + pair
     half = np.where(pair, 0.5, 1.0)
     # s_k = |w_k v_k| / (|w_k| |v_k|) with w_k v_k = 1: the reciprocal of eigenvalue k's condition number.
     pn = np.einsum("ij,ij->j", p, p)
     qn = np.einsum("ij,ij->i", q, q)
-    v_norm = np.sqrt(pn[heads] + pair * pn[mate])
-    s_h = 1.0 / (v_norm * half * np.sqrt(qn[heads] + pair * qn[mate]))
+    s_h = 1.0 / (half * np.sqrt((pn[heads] + pair * pn[mate]) * (qn[heads] + pair * qn[mate])))
     _check_spectrum(lam, heads, s_h, where, repeat_tol, cond_limit)
     if rigid:
-        qs, ps = q[:, rigid], p[rigid, :].T  # (n, n_rigid): w_k and v_k on the rigid states
+        qs, ps = q[:, rigid], p[rigid].T  # (n, n_rigid): w_k and v_k on the rigid states
         w_r = half[:, None] * (qs[heads] - 1j * (qs[mate] * pair[:, None]))
         v_r = ps[heads] + 1j * (ps[mate] * pair[:, None])
-        is_rigid = _rigid_selection(pair, np.abs(w_r * v_r).sum(axis=1), len(rigid), where)
+        is_rigid = _rigid_selection(pair, np.abs(w_r * v_r).sum(axis=1), nr, where)
+        cand = np.nonzero(~is_rigid)[0]
     else:
-        is_rigid = np.zeros(heads.size, dtype=bool)
-
-    cand = np.flatnonzero(~is_rigid)
+        cand = np.arange(heads.size)
     lc = lam[heads[cand]]
     aero = cand[np.lexsort((lc.imag, np.abs(lc)))]  # by |lambda|, then Im lambda
-    ka, ma, real = heads[aero], mate[aero], ~pair[aero]
-    eigs = lam[ka]
-    qb = q @ np.hstack([model.b, model.e])
-    pc = model.c @ p
-    beta = half[aero, None] * (qb[ka] - 1j * (qb[ma] * ~real[:, None]))
-    gamma = pc[:, ka] + 1j * (pc[:, ma] * ~real)
-    f, odd = _normalising_factors(beta, gamma, real)
+    ka, ma, has_mate = heads[aero], mate[aero], pair[aero]
+    lay = _layout((~has_mate).tobytes(), nr)
+    be = np.concatenate((model.b, model.e), axis=1)
+    qb = q @ be  # (n, nu + nw): rows q_k [B E]
+    pc = model.c @ p  # (ny, n): columns C p_k
+    pcn = np.einsum("ij,ij->j", pc, pc)
+    f, odd = _normalising_factors(qb[ka], qb[ma] * has_mate[:, None], pcn[ka] + has_mate * pcn[ma])
     for i in np.flatnonzero(odd):  # no input or no output through this mode: the rules' special case
-        f[i] = _odd_factor(p[:, ka[i]] + 1j * p[:, ma[i]] * (not real[i]))
-    g = 1.0 / f
-    # Columns of T, block after block: Re(f v) = fr p_k - fi p_(k+1) and, for a pair, Im(f v) = fi p_k + fr p_(k+1);
-    # rows of T^-1 their duals 2 Re(w / f) = gr q_k + gi q_(k+1), -2 Im(w / f) = -gi q_k + gr q_(k+1) (g = 1 / f;
-    # g q_k for a real mode), since x = 2 Re(w x) Re v - 2 Im(w x) Im v on a pair's plane.
-    keep = np.ones(2 * len(aero), dtype=bool)
-    keep[1::2] = ~real
-    src = np.repeat(ka, 2)[keep], np.repeat(ma, 2)[keep]
-    cf = np.column_stack([f.real, -f.imag, f.imag, f.real]).reshape(-1, 2)[keep]  # (c1, c2) of each column
-    cg = np.column_stack([g.real, g.imag, -g.imag, g.real]).reshape(-1, 2)[keep]
-    cols: list[FloatArray] = [p[:, src[0]] * cf[:, 0] + p[:, src[1]] * cf[:, 1]]
-    rows: list[FloatArray] = [cg[:, :1] * q[src[0]] + cg[:, 1:] * q[src[1]]]
-
+        f[i] = _odd_factor(p[:, ka[i]] + 1j * p[:, ma[i]] * has_mate[i])
+    # A pair's columns of T are Re(f v) = fr p_k - fi p_(k+1) and Im(f v) = fi p_k + fr p_(k+1), its rows of T^-1
+    # their duals 2 Re(w / f) = gr q_k + gi q_(k+1) and -2 Im(w / f) = -gi q_k + gr q_(k+1) (g = 1 / f; f p_k and
+    # g q_k for a real mode), since x = 2 Re(w x) Re v - 2 Im(w x) Im v on a pair's plane.  With idx (k, k + 1) and
+    # idx_sw (k + 1, k) per pair: T's columns are fr P[:, idx] + sign fi P[:, idx_sw], T^-1's rows
+    # gr Q[idx] - sign gi Q[idx_sw]; C T and T^-1 [B E] follow from C P and Q [B E] the same way.
+    fc = np.repeat(f, lay.size)
+    gc = 1.0 / fc
+    fr, fi, gr, gi = fc.real, fc.imag * lay.sign, gc.real[:, None], (gc.imag * -lay.sign)[:, None]
+    idx = np.repeat(ka, lay.size) + lay.offset
+    idx_sw = np.repeat(ma, lay.size) - lay.offset
+    t = np.empty((n, n))
+    bw = np.empty_like(qb)
+    cm = np.empty_like(pc)
+    t[:, nr:] = p.take(idx, axis=1) * fr + p.take(idx_sw, axis=1) * fi
+    bw[nr:] = gr * qb.take(idx, axis=0) + gi * qb.take(idx_sw, axis=0)
+    cm[:, nr:] = pc.take(idx, axis=1) * fr + pc.take(idx_sw, axis=1) * fi
+    am = np.zeros((n, n))
+    am.flat[lay.diag] = np.repeat(wr[ka], lay.size)
+    wp = wi[ka[lay.pairs]]
+    am.flat[lay.upper] = wp
+    am.flat[lay.lower] = -wp
     if rigid:
         # A real basis of the rigid invariant subspace: Re and Im of each chosen mode's eigenvector (P's columns
         # k and k + 1; a real one contributes p_k), whose dual rows are Q's rows k and k + 1, then normalised to
         # the identity on the rigid states: T_r = basis S^-1 with S = basis[rigid], its dual rows S Q[...].
-        sel = np.flatnonzero(is_rigid)
+        # T^-1 A T_r has no aeroelastic rows (the columns span an invariant subspace).
+        sel = np.nonzero(is_rigid)[0]
         src_r = np.concatenate([heads[sel], mate[sel][pair[sel]]])
-        sub = p[rigid][:, src_r]
-        try:
-            sub_inv = np.linalg.inv(sub)
-        except np.linalg.LinAlgError:
-            sub_inv = np.full_like(sub, np.inf)
+        sub = ps.T[:, src_r]
+        sub_inv = _inverse(sub, max(nr, 1))
         # condition number in the 1-norm (within a factor n_rigid of the 2-norm one)
-        if not np.abs(sub).sum(axis=0).max() * np.abs(sub_inv).sum(axis=0).max() <= cond_limit:
+        if sub_inv is None or not np.abs(sub).sum(axis=0).max() * np.abs(sub_inv).sum(axis=0).max() <= cond_limit:
             raise ModalFormError(f"{where}the rigid states {tuple(rigid)} do not parametrise their invariant "
                                  "subspace (singular rigid basis)")
-        cols.insert(0, p[:, src_r] @ sub_inv)
-        rows.insert(0, sub @ q[src_r])
+        t[:, :nr] = p[:, src_r] @ sub_inv
+        rows = sub @ q[src_r]
+        am[:nr, :nr] = rows @ (a @ t[:, :nr])
+        bw[:nr] = rows @ be
+        cm[:, :nr] = pc[:, src_r] @ sub_inv
         lr = lam[heads[sel]]
         rig_eigs = np.sort_complex(np.concatenate([lr, np.conj(lr[pair[sel]])]))
     else:
         rig_eigs = np.zeros(0, dtype=complex)
-
-    t = np.hstack(cols) if cols else np.zeros((n, 0))
-    if t.shape[1] != n:
-        raise ModalFormError(f"{where}modal basis has {t.shape[1]} columns for {n} states")
-    t_inv = np.vstack(rows)
-    nr = len(rigid)
     nu = model.n_inputs
-    # T^-1 [A T_rigid, B, E]: the aeroelastic blocks of T^-1 A T are known from the eigenvalues and its
-    # rigid-to-aeroelastic couplings vanish (the columns span invariant subspaces).
-    sol = t_inv @ np.hstack([a @ t[:, :nr], model.b, model.e])
-    am = np.zeros((n, n))
-    am[:nr, :nr] = sol[:nr, :nr]
-    size = np.where(real, 1, 2)
-    o = nr + np.cumsum(size) - size  # first state of each block
-    am[o, o] = eigs.real
-    o2 = o[~real]
-    am[o2 + 1, o2 + 1] = eigs.real[~real]
-    am[o2, o2 + 1] = eigs.imag[~real]
-    am[o2 + 1, o2] = -eigs.imag[~real]
-    bm = np.ascontiguousarray(sol[:, nr:nr + nu])
-    em = np.ascontiguousarray(sol[:, nr + nu:])
-    cm = model.c @ t
-    names = tuple(model.state_names[k] for k in rigid) + _mode_state_names(tuple(real.tolist()))
-    out = StateSpaceModel(am, bm, cm, model.d, em, state_names=names, input_names=model.input_names,
-                          disturbance_names=model.disturbance_names, output_names=model.output_names,
-                          where=where)
+    bm, em = np.ascontiguousarray(bw[:, :nu]), np.ascontiguousarray(bw[:, nu:])
+    names = tuple(model.state_names[k] for k in rigid) + lay.names
+    if np.isfinite(bw).all() and np.isfinite(cm).all() and np.isfinite(am[:nr, :nr]).all():
+        for arr in (am, bm, cm, em):
+            arr.setflags(write=False)
+        out = StateSpaceModel._trusted(am, bm, cm, model.d, em, model, state_names=names)
+    else:  # overflow: the validating constructor names the matrix and the entry
+        out = StateSpaceModel(am, bm, cm, model.d, em, state_names=names, input_names=model.input_names,
+                              disturbance_names=model.disturbance_names, output_names=model.output_names,
+                              where=where)
     pt = (float(parameter),) if point is None else tuple(float(x) for x in point)
-    return ModalModel(out, nr, tuple(size.tolist()), eigs, rig_eigs, t, float(parameter), pt)
+    return ModalModel(out, nr, tuple(lay.size.tolist()), lam[ka], rig_eigs, t, float(parameter), pt)
 
 
 @single_blas_thread

@@ -153,15 +153,18 @@ class StateSpaceModel(_Frozen):
 
     @classmethod
     def _trusted(cls, a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, e: FloatArray,
-                 names: StateSpaceModel) -> StateSpaceModel:
+                 names: StateSpaceModel, *, state_names: tuple[str, ...] | None = None) -> StateSpaceModel:
         """Internal: a model from read-only float64 arrays already known to be valid (shapes, finite),
-        with the names of ``names``; used on the serving hot path, where validation is proven upstream."""
+        with the names of ``names`` (its state names replaced by ``state_names`` if given); used on hot paths
+        (serving, modal form), where validation is proven upstream."""
         obj = object.__new__(cls)
         set_ = object.__setattr__
         for key, val in (("a", a), ("b", b), ("c", c), ("d", d), ("e", e)):
             set_(obj, key, val)
         for key in ("state_names", "input_names", "disturbance_names", "output_names"):
             set_(obj, key, getattr(names, key))
+        if state_names is not None:
+            set_(obj, "state_names", state_names)
         return obj
 
     def __repr__(self) -> str:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lpv_model_server import ModalFormError, StateSpaceModel, modal_form
+from lpv_model_server import InvalidValueError, ModalFormError, StateSpaceModel, modal_form
 from lpv_model_server.modal import block_to_complex, complex_to_block
 
 
@@ -312,3 +312,33 @@ def test_a_pair_that_would_overshoot_the_rigid_count_is_passed_over() -> None:
     assert mm.n_rigid == 1 and mm.block_sizes == (2, 2)
     np.testing.assert_allclose(mm.rigid_eigenvalues, [-0.05], rtol=1e-12)
     np.testing.assert_allclose(mm.transform[0, 0], 1.0, rtol=1e-12)  # T[rigid, :n_rigid] = I
+
+
+def test_a_modal_input_matrix_that_overflows_is_named_with_its_place() -> None:
+    # Eigenvectors (1, 0) and (5, -1) / sqrt(26) of A = [[-1, 5], [0, -2]]: P^-1 = [[1, 5], [0, -sqrt(26)]], so
+    # P^-1 B with B = 9e307 has entries of 5.4e308 and 4.6e308, beyond the largest double (1.8e308).  The modal
+    # model is then refused as a model given with a non-finite B would be (overflow warnings silenced here).
+    model = StateSpaceModel([[-1.0, 5.0], [0.0, -2.0]], [[9e307], [9e307]], [[1.0, 1.0]])
+    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(
+            InvalidValueError, match=r"^grid point 7: matrix B has a non-finite entry nan at \(0, 0\)$"):
+        modal_form(model, where="grid point 7: ")
+
+
+
+def test_the_first_failing_eigenvalue_is_named_not_the_first_one() -> None:
+    # diag(-1, -2, -2 (1 + 1e-12)): LAPACK keeps a diagonal matrix's order; -1 passes both tests, the other two
+    # are repeated, and the first of them in that order is the one named.
+    model = StateSpaceModel(np.diag([-1.0, -2.0, -2.0 * (1.0 + 1e-12)]), np.ones((3, 1)), np.ones((1, 3)))
+    with pytest.raises(ModalFormError, match=r"^eigenvalue -2 is repeated \(also -2\)"):
+        modal_form(model)
+
+
+def test_a_pairs_sign_is_read_from_its_rotated_input_row() -> None:
+    # A = [[-0.1, 2], [-2, -0.1]] is already a block; LAPACK's P = [[0, -1], [1, 0]] / sqrt 2 makes the rows of
+    # P^-1 B (B below) x_k = sqrt 2 (-0.1, 0.01) and x_(k+1) = sqrt 2 (0, -1).  The rotation that gives the first
+    # row the most energy turns by nearly 90 degrees (cos 0.01), so the unrotated row x_k, whose largest entry
+    # is negative, would give the wrong sign: the rotated row's largest entry (the second) must be positive.
+    model = StateSpaceModel([[-0.1, 2.0], [-2.0, -0.1]], [[0.0, 1.0], [-0.1, 0.01]], [[1.0, 1.0]])
+    first = modal_form(model).model.b[0]
+    assert np.argmax(np.abs(first)) == 1 and first[1] > 0
+    assert np.linalg.norm(first) > np.linalg.norm(modal_form(model).model.b[1])  # the most energetic row first
