@@ -49,10 +49,9 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
 from ._blas import single_blas_thread
@@ -209,13 +208,22 @@ def _rigid_selection(pair: NDArray[np.bool_], part: FloatArray, n_rigid: int, wh
     raise ModalFormError(f"{where}cannot pick {n_rigid} rigid-body eigenvalues without splitting a complex pair")
 
 
+@functools.cache
+def _lapack() -> Any:  # scipy has no type information
+    """:mod:`scipy.linalg.lapack`, imported on first use: importing :mod:`scipy.linalg` costs about 0.25 s,
+    which ``lpv-grid --help`` and the commands that never reach a modal form should not pay."""
+    import scipy.linalg.lapack
+
+    return scipy.linalg.lapack
+
+
 @functools.lru_cache(maxsize=32)
 def _workspace(n: int) -> int:
     """LAPACK workspace for :func:`_eigen` at order ``n``: the larger of dgeev's (right vectors) and dgetri's
     optimal sizes, by their own queries.  dgeev's blocked Hessenberg reduction makes it 1.3x faster at
     n = 408 than the wrapper's minimal default (bench/bench_modal.py)."""
-    geev, info_geev = scipy.linalg.lapack.dgeev_lwork(n, compute_vl=0, compute_vr=1)
-    getri, info_getri = scipy.linalg.lapack.dgetri_lwork(n)
+    geev, info_geev = _lapack().dgeev_lwork(n, compute_vl=0, compute_vr=1)
+    getri, info_getri = _lapack().dgetri_lwork(n)
     sizes = [int(np.real(x)) for x, info in ((geev, info_geev), (getri, info_getri)) if info == 0]
     return max(4 * n, 1, *sizes)
 
@@ -223,10 +231,10 @@ def _workspace(n: int) -> int:
 def _inverse(m: FloatArray, lwork: int) -> FloatArray | None:
     """``m^-1`` by LAPACK's dgetrf and dgetri (``lwork`` dgetri's workspace; no wrapper checks, which cost
     more than the inverse of a small matrix), or ``None`` if ``m`` is exactly singular."""
-    lu, piv, info = scipy.linalg.lapack.dgetrf(m)
+    lu, piv, info = _lapack().dgetrf(m)
     if info != 0:
         return None
-    inv, info = scipy.linalg.lapack.dgetri(lu, piv, lwork=lwork)
+    inv, info = _lapack().dgetri(lu, piv, lwork=lwork)
     return inv if info == 0 else None
 
 
@@ -242,7 +250,7 @@ def _eigen(a: FloatArray, where: str) -> tuple[FloatArray, FloatArray, FloatArra
     a validated, finite float64 matrix, so scipy's wrapper checks are skipped.  A nearly defective matrix
     has a nearly singular ``P``; :func:`_check_spectrum` refuses it from the same numbers.
     """
-    wr, wi, _vl, p, info = scipy.linalg.lapack.dgeev(a, compute_vl=0, compute_vr=1, lwork=_workspace(a.shape[0]))
+    wr, wi, _vl, p, info = _lapack().dgeev(a, compute_vl=0, compute_vr=1, lwork=_workspace(a.shape[0]))
     if info != 0:
         raise ModalFormError(f"{where}the eigenvalue problem did not converge (LAPACK dgeev info = {info})")
     q = _inverse(p, _workspace(a.shape[0]))

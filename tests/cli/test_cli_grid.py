@@ -159,3 +159,14 @@ def test_real_modes_rule_is_recorded_only_when_it_is_not_the_papers(tmp_path: Pa
     assert "real_modes" not in load_grid(files["auto"]).provenance
     assert load_grid(files["order"]).provenance["real_modes"] == "order"
     assert main(["report", str(path), str(files["order"]), "-o", str(tmp_path / "rep"), "--quiet"]) == 0
+
+
+def test_help_imports_no_heavy_library() -> None:
+    # `lpv-grid --help` answers at once: of the numerical libraries only NumPy is imported.  Measured with
+    # `python -X importtime`: scipy.linalg alone costs about 0.25 s, scipy.io 0.12 s, h5py 0.03 s.
+    heavy = ("scipy", "h5py", "control", "matplotlib", "dask", "distributed", "numba", "rclpy", "yaml")
+    code = ("import contextlib, io, sys\nfrom lpv_model_server.cli.grid import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n    main(['--help'])\n"
+            f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r})))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert proc.stdout.strip() == "[]", proc.stdout

@@ -27,15 +27,18 @@ import struct
 import time
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
-from typing import IO, Any, Literal
+from typing import IO, TYPE_CHECKING, Any, Literal
 
-import h5py
 import numpy as np
-import scipy.io
 from numpy.typing import NDArray
 
 from ..errors import ModelFileError
 from .npz_container import check_readable
+
+# scipy.io and h5py are imported by the functions that use them: together 0.15 s that `lpv-grid --help`
+# and the npz-only paths do not pay.
+if TYPE_CHECKING:
+    import h5py
 
 __all__ = ["MatOutput", "MatValue", "Unreadable", "mat_format", "read_mat", "write_mat_v5", "write_mat_v73"]
 
@@ -143,6 +146,7 @@ def _v5_value(value: object) -> MatValue | Unreadable:
 
 
 def _read_v5(path: str, names: Collection[str]) -> dict[str, MatValue | Unreadable]:
+    import scipy.io
     _check_v5_complete(path)
     try:
         with open(path, "rb") as fh:
@@ -160,6 +164,7 @@ def write_mat_v5(fh: IO[bytes], variables: Mapping[str, MatOutput]) -> None:
     A ``str`` becomes a ``char`` row vector, a ``list[str]`` a ``1 x k`` cell
     array of ``char``.
     """
+    import scipy.io
     mdict: dict[str, Any] = {}
     for name, value in variables.items():
         if isinstance(value, str):
@@ -194,6 +199,7 @@ def _h5_chars(data: NDArray[Any]) -> list[str]:
 
 
 def _h5_value(f: h5py.File, obj: object, depth: int = 0) -> MatValue | Unreadable:
+    import h5py
     if isinstance(obj, h5py.Group):
         cls = _attr_text(obj.attrs.get("MATLAB_class"))
         return Unreadable(f"is a MATLAB {cls or 'struct'} (an HDF5 group), not an array")
@@ -240,6 +246,7 @@ def _h5_value(f: h5py.File, obj: object, depth: int = 0) -> MatValue | Unreadabl
 
 
 def _read_v73(path: str, names: Collection[str]) -> dict[str, MatValue | Unreadable]:
+    import h5py
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
@@ -319,6 +326,7 @@ def write_mat_v73(path: str, variables: Mapping[str, MatOutput]) -> None:
     Numeric arrays are written as ``double``; a ``str`` as a ``char`` row
     vector, a ``list[str]`` as a ``1 x k`` cell array of ``char``.
     """
+    import h5py
     with h5py.File(path, "w", userblock_size=USERBLOCK, libver="earliest") as f:
         refs: h5py.Group | None = None
         for name, value in variables.items():
