@@ -45,10 +45,12 @@ FLOAT64, STAMPED = "std_msgs/msg/Float64", "lpv_msgs/msg/SchedulingInput"
 INPUT_TYPES = (FLOAT64, STAMPED)
 
 #: The node's parameters in a replay (``node_params`` go on top): every input served in turn (no
-#: batching of a backlog), the input taken reliably and the models kept (reliable, deep history), so
-#: that a replay on a loaded machine gives the outputs of the input sequence, not of its timing.
-#: (The input topics' reliability overrides are added for the topics played.)
-REPLAY_PARAMS = {"input_batching": False, "qos_overrides./lpv/model.publisher.depth": 1000}
+#: batching of a backlog), the input taken reliably into a deep queue and the models kept (reliable,
+#: deep history), so that a replay on a loaded machine gives the outputs of the input sequence, not of
+#: its timing.  (The input topics' reliability overrides are added for the topics played.)  With the
+#: default input depth of 10, ``lpv-bag replay`` of cruise_m055 took 997 of its 1000 inputs once in
+#: 32 runs at load 6 to 7 (2026-12-18); the replay tests have always used 1000.
+REPLAY_PARAMS = {"input_batching": False, "qos_depth": 1000, "qos_overrides./lpv/model.publisher.depth": 1000}
 
 
 @dataclass(frozen=True)
