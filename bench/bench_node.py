@@ -33,8 +33,10 @@ idles, node and echo alternating, so both see the same machine load.
 
 Measured:
 
-* latency p50/p99 at 100 Hz input (to the callback, and to the reader), and the CPU share of the
-  process under test (utime + stime from /proc/<pid>/stat over the window, in % of one core);
+* latency p50/p99 at 100 Hz input (to the callback, and to the reader), and the CPU time of the
+  process under test over the window (every thread's time on a CPU, /proc/<pid>/task/*/schedstat), as
+  a share of one core and per input sent (ms): the per-input cost, which a loaded machine inflates far
+  less than it does latencies (compare node and echo of one run);
 * the highest input rate held for a whole window (``--window``; 30 s, 3 s with ``--quick``) from the
   steps of ``--rates``: held when the publisher achieved >= 97 % of the rate, >= 99 % of the
   inputs came back as models (the node's input is keep-last 10, so an overloaded node skips inputs
@@ -49,8 +51,10 @@ Measured:
   and with 10 ms of idle time before each call (as at 100 Hz input: on a shared machine the caches
   and predictors of an idle core go cold, and the same code takes several times longer).
 
-Goals (from the issue): p99 < 2 ms at 100 Hz (judged on both latencies); compute per update < 10 %
-of the latency (p50 of compute vs p50 of latency, both at 100 Hz); RSS growth < 2 MB over the updates.
+Goals (from the issues): p99 < 2 ms at 100 Hz (judged on both latencies); compute per update < 10 %
+of the latency (p50 of compute vs p50 of latency, both at 100 Hz); RSS growth < 2 MB over the updates;
+the p99 to the reader at 100 Hz within 1.6x the echo's of the same run, and the 1 kHz hold (issue 13,
+on the Mach x altitude grid too: ``--grid-2d``).
 
 ``--spin busy`` runs node and echo with polling executors (the node's ``spin_mode`` parameter:
 ``spin_once(timeout_sec=0)`` in a loop, never blocking in the middleware's wait): their cores never
@@ -68,7 +72,10 @@ Run (2 free cores make the figures meaningful; they are noisy on a shared machin
 (the full run's RSS phase alone is 2 x 100,000 updates at the rate held: 200 s at 1000 Hz, 1000 s at 200 Hz).
 ``--grid FILE`` reuses a grid (default: built like scripts/demo.sh into a temporary folder);
 ``--baseline-src DIR`` also measures the node of another checkout (before/after a change, in one run);
-``--domain-id N`` picks the ROS domain (default: one claimed through tests/ros/rosenv.py).
+``--domain-id N`` picks the ROS domain (default: one claimed through tests/ros/rosenv.py);
+``--node-param NAME:=VALUE`` (repeatable) gives the node (and the --baseline-src node) one more ROS
+parameter, for experiments such as ``response_rate_hz:=0.1`` (the wing-tip response thread nearly idle).
+``--rates 100,1000 --every-rate`` measures just the two rates of the issue-13 goals.
 """
 
 from __future__ import annotations
@@ -84,6 +91,7 @@ import tempfile
 import threading
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -336,10 +344,20 @@ class Child:
 
 
 def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process (all its threads), in seconds."""
-    stat = Path(f"/proc/{pid}/stat").read_text()
-    fields = stat[stat.rindex(")") + 2:].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+    """CPU time of a process, all its threads, in seconds: the sum of the threads' time on a CPU
+    (/proc/<pid>/task/*/schedstat, nanoseconds), or utime + stime (clock ticks) without schedstat."""
+    total = 0
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            try:
+                total += int((task / "schedstat").read_text().split()[0])
+            except FileNotFoundError:  # a thread that ended meanwhile
+                continue
+        return total * 1e-9
+    except FileNotFoundError:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        fields = stat[stat.rindex(")") + 2:].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def vm_rss_mb(pid: int) -> float:
@@ -359,6 +377,7 @@ class Phase:
     latency_ms: np.ndarray  # per input in send order, NaN where no model came back: to the callback
     reader_ms: np.ndarray  # the same, to the subscriber's DDS reader (system clock)
     cpu_pct: float
+    cpu_s: float  # CPU time of the process under test over the window (all threads)
     rss_before: float
     rss_after: float
     held: bool = field(init=False)
@@ -375,6 +394,12 @@ class Phase:
                          and self.growth_ms < max(0.5, float(first)))
 
     @property
+    def cpu_ms_per_input(self) -> float:
+        """CPU time of the process under test per input sent (ms): what one input costs it, all threads
+        (executor, DDS, the response thread), much less sensitive to the machine's load than latency."""
+        return 1e3 * self.cpu_s / self.n
+
+    @property
     def missed_pct(self) -> float:
         """Missed deadlines: the share (%) of inputs whose model did not reach the subscriber's callback
         within one input period of the send (the model of the previous input still the newest), or never."""
@@ -388,7 +413,8 @@ class Phase:
 
 
 class Bench:
-    def __init__(self, grid: Path, env: dict[str, str], tmp: Path, spin: str, baseline_src: Path | None = None) -> None:
+    def __init__(self, grid: Path, env: dict[str, str], tmp: Path, spin: str, baseline_src: Path | None = None,
+                 node_params: Sequence[str] = ()) -> None:
         from lpv_model_server.io import load_grid
 
         loaded = load_grid(grid)
@@ -405,6 +431,7 @@ class Bench:
                           "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}",
                           "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10",
                           "-p", f"qos_overrides.{ns}/altitude.subscription.reliability:=reliable",
+                          *(arg for param in node_params for arg in ("-p", param)),
                           *(["-r", f"__ns:={ns}"] if ns else [])],
                          node_env, tmp / log, pipes=False)
 
@@ -473,7 +500,7 @@ class Bench:
         sent_file.unlink()
         recv_file.unlink()
         return Phase(target, rate, n, (n - 1) / elapsed if elapsed > 0 else float("inf"), int(np.sum(ok)), lat,
-                     lat_reader, 100.0 * (cpu1 - cpu0) / (w1 - w0), rss0, rss1)
+                     lat_reader, 100.0 * (cpu1 - cpu0) / (w1 - w0), cpu1 - cpu0, rss0, rss1)
 
     def stop(self) -> None:
         for child in self.targets.values():
@@ -591,14 +618,16 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
            rss_rate: float, baseline: str = "") -> None:
     print(f"\nrate sweep (each window {window:g} s; held = rate achieved, >= 99 % back, no latency growth):")
     print(f"{'target':6} {'rate Hz':>8} {'sent Hz':>8} {'back %':>7} {'miss %':>7} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'max ms':>7} {'growth':>7} {'CPU %':>6}  held   (miss: no model within one input period)")
+          f"{'max ms':>7} {'growth':>7} {'CPU %':>6} {'CPU/in':>7}  held   (miss: no model within one input period; "
+          "CPU/in: ms of CPU per input)")
     for rate in sorted({p.rate for ps in sweep.values() for p in ps}):
         for target in sweep:
             for p in sweep[target]:
                 if p.rate == rate:
                     print(f"{target:6} {rate:8.0f} {p.send_rate:8.1f} {100 * p.received / p.n:7.2f} "
                           f"{p.missed_pct:7.2f} {p.pct(50):7.3f} "
-                          f"{p.pct(99):7.3f} {np.nanmax(p.latency_ms):7.2f} {p.growth_ms:+7.3f} {p.cpu_pct:6.1f}  "
+                          f"{p.pct(99):7.3f} {np.nanmax(p.latency_ms):7.2f} {p.growth_ms:+7.3f} "
+                          f"{p.cpu_pct:6.1f} {p.cpu_ms_per_input:7.3f}  "
                           f"{'yes' if p.held else 'NO'}")
 
     def at100(target: str) -> Phase:
@@ -622,6 +651,7 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
          verdict(node.pct(99, reader=True) < 2.0)),
         ("highest rate held (Hz)", highest("node"), highest("echo"), "", ""),
         ("CPU share @100 Hz (% core)", node.cpu_pct, echo.cpu_pct, "", ""),
+        ("CPU per input @100 Hz (ms)", node.cpu_ms_per_input, echo.cpu_ms_per_input, "", ""),
         ("RSS before (MB)", rss["node"].rss_before, rss["echo"].rss_before, "", ""),
         (f"RSS after {rss['node'].n} updates (MB)", rss["node"].rss_after, rss["echo"].rss_after, "", ""),
         ("RSS growth (MB)", rss["node"].rss_after - rss["node"].rss_before,
@@ -657,8 +687,11 @@ def report(sweep: dict[str, list[Phase]], rss: dict[str, Phase], comp: dict[str,
                            ("  to the reader: p50 (ms)", node.pct(50, reader=True), base.pct(50, reader=True)),
                            ("  to the reader: p99 (ms)", node.pct(99, reader=True), base.pct(99, reader=True)),
                            ("CPU share @100 Hz (% core)", node.cpu_pct, base.cpu_pct),
+                           ("CPU per input @100 Hz (ms)", node.cpu_ms_per_input, base.cpu_ms_per_input),
                            ("highest rate held (Hz)", highest("node"), highest("base"))):
             print(f"{name:34} {a:9.3f} {b:9.3f} {a / b if b else float('nan'):9.2f}")
+    floor = node.pct(99, reader=True) / echo.pct(99, reader=True)
+    print(f"  p99 to the reader @100 Hz, node / echo = {floor:.2f}   (goal <= 1.6)  {verdict(floor <= 1.6)}")
     share = c50 / node.pct(50)
     print(f"  compute p50 / node latency p50 @100 Hz = {100 * share:.1f} %   (goal < 10 %)  {verdict(share < 0.1)}")
     print(f"  node p50 - echo p50 @100 Hz = {node.pct(50) - echo.pct(50):.3f} ms (the node's added latency)")
@@ -692,6 +725,9 @@ def main() -> int:
     ap.add_argument("--spin", choices=("wait", "busy"), default="wait",
                     help="executor mode of node and echo alike (the node's spin_mode parameter): wait blocks "
                          "in the middleware between inputs, busy polls (a whole core each)")
+    ap.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="one more ROS parameter of the node (and of the --baseline-src node), e.g. "
+                         "response_rate_hz:=0.1 to see what the wing-tip responses cost the inputs; repeatable")
     args = ap.parse_args()
     if args.role == "echo":
         return role_echo(str(args.grid), args.spin == "busy")
@@ -719,7 +755,7 @@ def main() -> int:
               f"{'not requested' if qos_fd is None else f'{args.cpu_latency_us} us (held)'}, "
               f"spin {args.spin} (node and echo)", flush=True)
         comp = measure_compute(grid, domain, 2000 if args.quick else 20000)
-        bench = Bench(grid, env, tmp, args.spin, args.baseline_src)
+        bench = Bench(grid, env, tmp, args.spin, args.baseline_src, args.node_param)
         try:
             names = list(bench.targets)
             for target in names:  # warm-up (first messages allocate, JIT-free but cache-cold)
@@ -733,7 +769,8 @@ def main() -> int:
                     p = bench.run(target, rate, max(1, int(rate * window)))
                     sweep[target].append(p)
                     print(f"  {target} {rate:6.0f} Hz: p50 {p.pct(50):.3f} ms, p99 {p.pct(99):.3f} ms, "
-                          f"{p.received}/{p.n} back, CPU {p.cpu_pct:.1f} %, held {p.held}", flush=True)
+                          f"{p.received}/{p.n} back, CPU {p.cpu_pct:.1f} % ({p.cpu_ms_per_input:.3f} ms per input), "
+                          f"held {p.held}", flush=True)
             held = [p.rate for p in sweep["node"] if p.held]
             rss_rate = min(args.rss_rate, max(held) if held else 100.0)
             rss = {}

@@ -411,16 +411,23 @@ class ModelServerNode(LifecycleNode):
         model_overrides = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
                                                              QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY))
         add = self.entities.append
+        # The outputs have no offered-incompatible-QoS / incompatible-type warnings of their own (rclpy's
+        # default event handlers): a subscriber that cannot match is told so by its own client library
+        # (rclpy and rclcpp warn on the requesting side by default), and each handler is one more
+        # waitable that the executor walks on every spin of the input path (bench/bench_node.py).  The
+        # inputs keep theirs: an air-data driver that does not match is reported here.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
         # A subscriber joining or leaving lpv/model gets a diagnostic at once ("subscribers").
         self.pub_model = self.create_lifecycle_publisher(
             StateSpaceModel, "lpv/model", latched, qos_overriding_options=model_overrides,
-            event_callbacks=PublisherEventCallbacks(matched=self._on_model_matched))
+            event_callbacks=PublisherEventCallbacks(matched=self._on_model_matched, use_default_callbacks=False))
         add(("lifecycle_publisher", self.pub_model))
-        self.pub_resp = self.create_lifecycle_publisher(WingTipResponse, "lpv/wing_tip_response", qos)
+        self.pub_resp = self.create_lifecycle_publisher(WingTipResponse, "lpv/wing_tip_response", qos,
+                                                        event_callbacks=quiet)
         add(("lifecycle_publisher", self.pub_resp))
-        self.pub_info = self.create_lifecycle_publisher(GridInfo, "lpv/grid_info", latched)
+        self.pub_info = self.create_lifecycle_publisher(GridInfo, "lpv/grid_info", latched, event_callbacks=quiet)
         add(("lifecycle_publisher", self.pub_info))
-        self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", qos)
+        self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", qos, event_callbacks=quiet)
         add(("lifecycle_publisher", self.pub_diag))
         # One Float64 topic per axis: mach_topic for the Mach axis, the axis name for the others
         # (remap them as usual).  Raw: the callback reads the one float64 of the CDR (after the
@@ -455,7 +462,10 @@ class ModelServerNode(LifecycleNode):
         # 20 Hz tick does the health check (staleness: the event comes within 50 ms of the timeout),
         # the 1 Hz heartbeat and the quiet-input responses; the rate timer exists only while the
         # policy is rate.  Timers and staleness follow the node clock (use_sim_time: /clock).
-        add(("timer", self.create_timer(0.05, self._tick)))
+        # Every input restarts the tick (see _take): while inputs arrive faster than 20 Hz it does not
+        # fire, so it neither costs a spin per 50 ms nor delays an input that arrives while it runs.
+        self.tick_timer = self.create_timer(0.05, self._tick)
+        add(("timer", self.tick_timer))
         # The wing-tip responses (about 1 ms of CPU each) are computed in a thread of their own, which
         # hands each one back through this guard condition: the executor thread publishes it.
         self.response_ready = self.create_guard_condition(self._on_response_done)
@@ -618,6 +628,10 @@ class ModelServerNode(LifecycleNode):
         # subscribers have taken this input's model and before the next input arrives.
         gap = 0.01 if previous is None else now - previous
         self._submit_response(now, min(max(0.5 * gap, 0.0005), 0.025))
+        # What the tick would do while inputs arrive (the health check was _serve's), after the model's
+        # publication: the tick starts again from this input.
+        self._heartbeat(now)
+        self.tick_timer.reset()
 
     def _point(self) -> tuple[float, ...]:
         """The latest value of every axis (NaN for an axis without one yet: an invalid point)."""
@@ -687,14 +701,18 @@ class ModelServerNode(LifecycleNode):
             return
         now = self._now()
         self._check_health(now)
-        if now - self.last_heartbeat >= 1.0:
-            self.last_heartbeat = now
-            self.rate.sample(now, self.n_inputs)
-            self._publish_diagnostics(self._health(now), "periodic")
+        self._heartbeat(now)
         # While inputs arrive, the input path submits the responses between them.
         last_input = self.monitor.last_time
         if last_input is None or now - last_input >= self.response_period:
             self._submit_response(now, 0.0)
+
+    def _heartbeat(self, now: float) -> None:
+        """The periodic diagnostics (1 Hz) and the input-rate sample, when due."""
+        if now - self.last_heartbeat >= 1.0:
+            self.last_heartbeat = now
+            self.rate.sample(now, self.n_inputs)
+            self._publish_diagnostics(self._health(now), "periodic")
 
     def _submit_response(self, now: float, delay: float) -> None:
         """Have the response of the latest model computed in ``delay`` s, if one is due (at most
