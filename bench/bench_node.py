@@ -73,8 +73,9 @@ Run (2 free cores make the figures meaningful; they are noisy on a shared machin
 ``--grid FILE`` reuses a grid (default: built like scripts/demo.sh into a temporary folder);
 ``--baseline-src DIR`` also measures the node of another checkout (before/after a change, in one run);
 ``--domain-id N`` picks the ROS domain (default: one claimed through tests/ros/rosenv.py);
-``--node-param NAME:=VALUE`` (repeatable) gives the node (and the --baseline-src node) one more ROS
-parameter, for experiments such as ``response_rate_hz:=0.1`` (the wing-tip response thread nearly idle).
+``--node-param NAME:=VALUE`` (repeatable) gives the node (not the --baseline-src node) one more ROS
+parameter: with ``--baseline-src .`` the same code with and without it in one run, e.g.
+``response_rate_hz:=0.1`` (the wing-tip response thread nearly idle: what it costs the inputs).
 ``--rates 100,1000 --every-rate`` measures just the two rates of the issue-13 goals.
 """
 
@@ -423,7 +424,7 @@ class Bench:
         self.tmp = tmp
         me = str(Path(__file__).resolve())
 
-        def node(ns: str, node_env: dict[str, str], log: str) -> Child:
+        def node(ns: str, node_env: dict[str, str], log: str, params: Sequence[str]) -> Child:
             # lpv/model keeps only the latest model (keep-last 1) by default, so a subscriber that
             # falls behind at kHz rates loses models by design; the bench counts models back, so it
             # gives the history the node had before (10), as the echo has.
@@ -431,19 +432,19 @@ class Bench:
                           "-p", "deadband:=0.0", "-p", f"spin_mode:={spin}",
                           "-p", f"qos_overrides.{ns}/lpv/model.publisher.depth:=10",
                           "-p", f"qos_overrides.{ns}/altitude.subscription.reliability:=reliable",
-                          *(arg for param in node_params for arg in ("-p", param)),
+                          *(arg for param in params for arg in ("-p", param)),
                           *(["-r", f"__ns:={ns}"] if ns else [])],
                          node_env, tmp / log, pipes=False)
 
         self.targets = {
-            "node": node("", env, "node.log"),
+            "node": node("", env, "node.log", node_params),
             "echo": Child([PYTHON, me, "--role", "echo", "--grid", str(grid), "--spin", spin], env,
                           tmp / "echo.log", pipes=False),
         }
         if baseline_src is not None:
             # The node of another source tree (its package first on the path), in a namespace of its own.
             path = os.pathsep.join([str(baseline_src / "lpv_model_server"), env.get("PYTHONPATH", "")]).rstrip(":")
-            self.targets["base"] = node(BASE_NS, {**env, "PYTHONPATH": path}, "base.log")
+            self.targets["base"] = node(BASE_NS, {**env, "PYTHONPATH": path}, "base.log", ())
         names = ["--targets", ",".join(self.targets)]
         self.sub = Child([PYTHON, me, "--role", "sub", *names], env, tmp / "sub.log", pipes=True)
         self.pub = Child([PYTHON, me, "--role", "pub", *altitude, *names], env, tmp / "pub.log", pipes=True)
@@ -726,8 +727,9 @@ def main() -> int:
                     help="executor mode of node and echo alike (the node's spin_mode parameter): wait blocks "
                          "in the middleware between inputs, busy polls (a whole core each)")
     ap.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
-                    help="one more ROS parameter of the node (and of the --baseline-src node), e.g. "
-                         "response_rate_hz:=0.1 to see what the wing-tip responses cost the inputs; repeatable")
+                    help="one more ROS parameter of the node (not of the --baseline-src node), e.g. "
+                         "response_rate_hz:=0.1 with --baseline-src . to see what the wing-tip responses cost "
+                         "the inputs (the same code with and without, in one run); repeatable")
     args = ap.parse_args()
     if args.role == "echo":
         return role_echo(str(args.grid), args.spin == "busy")

@@ -172,6 +172,9 @@ class ModelServer:
         self.grid = grid
         self.names = grid.parameter_names
         self.bounds = grid.bounds
+        #: Whether every point of the envelope has a Mach value >= 0 (or there is no Mach axis).
+        self.mach_nonnegative = all(lo >= 0 for n, (lo, _) in zip(self.names, self.bounds, strict=True)
+                                    if n == "mach")
         self.set_policy(out_of_envelope)
         self.set_deadband(deadband)
         self.last: ScheduledModel | None = None
@@ -203,6 +206,10 @@ class ModelServer:
         """The decision for one input point on its own (no held model: ``scheduled`` is None where
         :meth:`update` would hold).  What the GetModel service answers."""
         values = self._point(point)
+        if (self.mach_nonnegative and len(values) == len(self.names)
+                and all(lo <= v <= hi for v, (lo, hi) in zip(values, self.bounds, strict=True))):
+            # Inside the envelope, so finite (and a Mach value >= 0): the usual input, checked at once.
+            return ServedModel(self.grid.evaluate(values), STATUS_OK, "", "ok")
         if len(values) != len(self.names):
             return ServedModel(None, STATUS_HELD, f"{len(values)} values for the axes {list(self.names)}",
                                "held_invalid")
@@ -417,6 +424,14 @@ class Health:
     def key(self) -> tuple[str, bool, bool, tuple[str, ...]]:
         """The part of the health whose change is an event."""
         return (self.condition, self.stale, self.stuck, self.unstable)
+
+
+def health_key(served: ServedModel | None, modes: list[ModeSummary] | None, *, stale: bool,
+               stuck: bool) -> tuple[str, bool, bool, tuple[str, ...]]:
+    """:attr:`Health.key` of :func:`health` with the same arguments, without building the messages
+    (what the node compares on every input: an event diagnostic is due when it changes)."""
+    return ("none" if served is None else served.condition, stale, stuck,
+            tuple(m.name for m in modes if m.unstable) if modes else ())
 
 
 def health(served: ServedModel | None, modes: list[ModeSummary] | None, *, stale: bool, stuck: bool,

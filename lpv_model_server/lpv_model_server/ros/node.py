@@ -66,6 +66,7 @@ from ..serving import (
     PointMonitor,
     ServedModel,
     health,
+    health_key,
     input_flags,
     load_servable_grid,
     mode_summary,
@@ -569,7 +570,8 @@ class ModelServerNode(LifecycleNode):
                 if not self.active:
                     return
                 values = [self._mach_of(data)] + [self._mach_of(d) for d in self._drain(self.axis_subs[axis])]
-                self._take([{axis: v} for v in values], self.get_clock().now().nanoseconds)
+                now_ns = self.get_clock().now().nanoseconds
+                self._take([{axis: v} for v in values], now_ns, now_ns)
 
             return on_value
 
@@ -583,7 +585,7 @@ class ModelServerNode(LifecycleNode):
             updates = [{name: self._mach_of(d)} for _, name, d in samples]
             now_ns = self.get_clock().now().nanoseconds
             for batch in [updates] if self.batching else [[u] for u in updates]:
-                self._take(batch, now_ns)
+                self._take(batch, now_ns, now_ns)
 
         return on_sample
 
@@ -613,10 +615,10 @@ class ModelServerNode(LifecycleNode):
         stamp = batch[-1].header.stamp
         self._take(points, stamp.sec * _NS + stamp.nanosec)
 
-    def _take(self, updates: list[dict[str, float]], stamp_ns: int) -> None:
+    def _take(self, updates: list[dict[str, float]], stamp_ns: int, now_ns: int | None = None) -> None:
         """Monitor every value of a batch (axis -> value per input), serve the newest point (every
-        one in turn without batching)."""
-        now = self._now()
+        one in turn without batching); ``now_ns``: the node clock's time, if the caller has just read it."""
+        now = self._now() if now_ns is None else now_ns / _NS
         previous = self.monitor.last_time
         for update in updates:
             for axis, v in update.items():
@@ -844,8 +846,11 @@ class ModelServerNode(LifecycleNode):
 
     def _check_health(self, now: float) -> None:
         """An event diagnostic when the health key changes; a model republished when the input flags do."""
-        h = self._health(now)
-        if h.key != self.last_health_key:
+        latest = self.latest
+        modes = self.latest_modes if latest is not None and latest.scheduled is not None else None
+        key = health_key(latest, modes, stale=self.monitor.stale(now), stuck=self.monitor.stuck())
+        if key != self.last_health_key:
+            h = self._health(now)
             self.last_health_key = h.key
             self.n_events += 1
             flags = input_flags(stale=h.stale, stuck=h.stuck)
