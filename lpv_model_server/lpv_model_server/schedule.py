@@ -286,9 +286,11 @@ class LpvGrid:
         widths = [float(v[hi] - v[lo]) for v, (lo, hi) in zip(pg.values, cells, strict=True)]
         cw, slopes = cell_weights(weights, widths)
         out = np.empty((1 + pg.ndim, flat.shape[1]))
-        np.multiply(cw[0], corner_rows[0], out=out[0])
+        value, term = out[0], np.empty(flat.shape[1])  # (the same products and sums, without a temporary each)
+        np.multiply(cw[0], corner_rows[0], out=value)
         for c in range(1, len(cw)):
-            out[0] += cw[c] * corner_rows[c]
+            np.multiply(cw[c], corner_rows[c], out=term)
+            np.add(value, term, out=value)
         np.divide(slopes @ corner_rows, [[w if w > 0 else 1.0] for w in widths], out=out[1:])
         out.setflags(write=False)
         rows = self._unflatten_rows(out)

@@ -114,18 +114,21 @@ class ServedModel:
     condition: str = "ok"
 
 
-def _least_stable_eigenvalue(blk: NDArray[np.float64]) -> complex:
-    """The eigenvalue of largest real part of a block (closed form for 1x1 and 2x2, the served case)."""
-    if blk.shape == (1, 1):
-        return complex(blk[0, 0])
-    if blk.shape == (2, 2):
+def _least_stable_eigenvalue(a: NDArray[np.float64], rows: list[list[float]], o: int, size: int) -> complex:
+    """The eigenvalue of largest real part of the diagonal block ``a[o:o+size, o:o+size]`` (closed
+    form for 1x1 and 2x2, the served case, on ``rows``, ``a`` as Python floats: the same IEEE
+    arithmetic as on NumPy scalars, without their per-operation overhead)."""
+    if size == 1:
+        return complex(rows[o][o])
+    if size == 2:
         # lambda = tr/2 +- sqrt((tr/2)^2 - det): the roots of the characteristic polynomial.
-        half = 0.5 * (blk[0, 0] + blk[1, 1])
-        disc = half * half - (blk[0, 0] * blk[1, 1] - blk[0, 1] * blk[1, 0])
+        (a00, a01), (a10, a11) = rows[o][o:o + 2], rows[o + 1][o:o + 2]
+        half = 0.5 * (a00 + a11)
+        disc = half * half - (a00 * a11 - a01 * a10)
         if disc < 0:
             return complex(half, math.sqrt(-disc))
         return complex(half + math.sqrt(disc))
-    lam = np.linalg.eigvals(blk)
+    lam = np.linalg.eigvals(a[o:o + size, o:o + size])
     return complex(lam[int(np.argmax(lam.real))])
 
 
@@ -135,10 +138,11 @@ def mode_summary(grid: LpvGrid, scheduled: ScheduledModel) -> list[ModeSummary]:
     Each named by :attr:`.LpvGrid.mode_labels` (the source's names, or ``"mode k (w rad/s)"``).
     """
     a = scheduled.model.a
+    rows: list[list[float]] = a.tolist()
     out = []
     o = 0
     for mode, name in zip(grid.modes, grid.mode_labels, strict=True):
-        z = _least_stable_eigenvalue(a[o:o + mode.size, o:o + mode.size])
+        z = _least_stable_eigenvalue(a, rows, o, mode.size)
         wn = abs(z)
         zeta = -z.real / wn if wn > 0 else 1.0
         out.append(ModeSummary(name, max(mode.aligned_index, 0), float(wn), float(zeta), bool(z.real > 0)))

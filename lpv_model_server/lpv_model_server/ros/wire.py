@@ -226,11 +226,15 @@ class ModelSerializer:
         for key, value, slopes, dmach in self._fields:
             x = getattr(m, key)
             shape = value.shape
-            if x.shape != shape or any(p[key].shape != shape for p in partials):
+            if x.shape != shape:
                 raise ValueError(f"field {key} has shape {x.shape}, this serializer was built for {shape}")
             value[...] = x
             for a, p in enumerate(partials):
-                slopes[a] = p[key]
+                slope = p[key]
+                if slope.shape != shape:
+                    raise ValueError(f"slope of field {key} has shape {slope.shape}, this serializer was built for "
+                                     f"{shape}")
+                slopes[a] = slope
             if dmach is not None:
                 dmach[...] = partials[0][key]
         if len(modes) != len(self._modes):
