@@ -314,7 +314,7 @@ def all_finite(x: NDArray[np.float64]) -> bool:
     only when the sum is not finite (a NaN, an infinity, or finite entries whose sum overflows) the
     entries themselves."""
     with np.errstate(over="ignore", invalid="ignore"):
-        total = float(np.sum(x))
+        total = float(np.add.reduce(x, axis=None))  # np.sum's reduction, without its Python wrapper
     return math.isfinite(total) or bool(np.isfinite(x).all())
 
 
