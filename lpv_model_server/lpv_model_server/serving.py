@@ -114,18 +114,21 @@ class ServedModel:
     condition: str = "ok"
 
 
-def _least_stable_eigenvalue(blk: NDArray[np.float64]) -> complex:
-    """The eigenvalue of largest real part of a block (closed form for 1x1 and 2x2, the served case)."""
-    if blk.shape == (1, 1):
-        return complex(blk[0, 0])
-    if blk.shape == (2, 2):
+def _least_stable_eigenvalue(a: NDArray[np.float64], rows: list[list[float]], o: int, size: int) -> complex:
+    """The eigenvalue of largest real part of the diagonal block ``a[o:o+size, o:o+size]`` (closed
+    form for 1x1 and 2x2, the served case, on ``rows``, ``a`` as Python floats: the same IEEE
+    arithmetic as on NumPy scalars, without their per-operation overhead)."""
+    if size == 1:
+        return complex(rows[o][o])
+    if size == 2:
         # lambda = tr/2 +- sqrt((tr/2)^2 - det): the roots of the characteristic polynomial.
-        half = 0.5 * (blk[0, 0] + blk[1, 1])
-        disc = half * half - (blk[0, 0] * blk[1, 1] - blk[0, 1] * blk[1, 0])
+        (a00, a01), (a10, a11) = rows[o][o:o + 2], rows[o + 1][o:o + 2]
+        half = 0.5 * (a00 + a11)
+        disc = half * half - (a00 * a11 - a01 * a10)
         if disc < 0:
             return complex(half, math.sqrt(-disc))
         return complex(half + math.sqrt(disc))
-    lam = np.linalg.eigvals(blk)
+    lam = np.linalg.eigvals(a[o:o + size, o:o + size])
     return complex(lam[int(np.argmax(lam.real))])
 
 
@@ -135,10 +138,11 @@ def mode_summary(grid: LpvGrid, scheduled: ScheduledModel) -> list[ModeSummary]:
     Each named by :attr:`.LpvGrid.mode_labels` (the source's names, or ``"mode k (w rad/s)"``).
     """
     a = scheduled.model.a
+    rows: list[list[float]] = a.tolist()
     out = []
     o = 0
     for mode, name in zip(grid.modes, grid.mode_labels, strict=True):
-        z = _least_stable_eigenvalue(a[o:o + mode.size, o:o + mode.size])
+        z = _least_stable_eigenvalue(a, rows, o, mode.size)
         wn = abs(z)
         zeta = -z.real / wn if wn > 0 else 1.0
         out.append(ModeSummary(name, max(mode.aligned_index, 0), float(wn), float(zeta), bool(z.real > 0)))
@@ -172,6 +176,9 @@ class ModelServer:
         self.grid = grid
         self.names = grid.parameter_names
         self.bounds = grid.bounds
+        #: Whether every point of the envelope has a Mach value >= 0 (or there is no Mach axis).
+        self.mach_nonnegative = all(lo >= 0 for n, (lo, _) in zip(self.names, self.bounds, strict=True)
+                                    if n == "mach")
         self.set_policy(out_of_envelope)
         self.set_deadband(deadband)
         self.last: ScheduledModel | None = None
@@ -203,6 +210,10 @@ class ModelServer:
         """The decision for one input point on its own (no held model: ``scheduled`` is None where
         :meth:`update` would hold).  What the GetModel service answers."""
         values = self._point(point)
+        if (self.mach_nonnegative and len(values) == len(self.names)
+                and all(lo <= v <= hi for v, (lo, hi) in zip(values, self.bounds, strict=True))):
+            # Inside the envelope, so finite (and a Mach value >= 0): the usual input, checked at once.
+            return ServedModel(self.grid.evaluate(values), STATUS_OK, "", "ok")
         if len(values) != len(self.names):
             return ServedModel(None, STATUS_HELD, f"{len(values)} values for the axes {list(self.names)}",
                                "held_invalid")
@@ -303,7 +314,7 @@ def all_finite(x: NDArray[np.float64]) -> bool:
     only when the sum is not finite (a NaN, an infinity, or finite entries whose sum overflows) the
     entries themselves."""
     with np.errstate(over="ignore", invalid="ignore"):
-        total = float(np.sum(x))
+        total = float(np.add.reduce(x, axis=None))  # np.sum's reduction, without its Python wrapper
     return math.isfinite(total) or bool(np.isfinite(x).all())
 
 
@@ -417,6 +428,14 @@ class Health:
     def key(self) -> tuple[str, bool, bool, tuple[str, ...]]:
         """The part of the health whose change is an event."""
         return (self.condition, self.stale, self.stuck, self.unstable)
+
+
+def health_key(served: ServedModel | None, modes: list[ModeSummary] | None, *, stale: bool,
+               stuck: bool) -> tuple[str, bool, bool, tuple[str, ...]]:
+    """:attr:`Health.key` of :func:`health` with the same arguments, without building the messages
+    (what the node compares on every input: an event diagnostic is due when it changes)."""
+    return ("none" if served is None else served.condition, stale, stuck,
+            tuple(m.name for m in modes if m.unstable) if modes else ())
 
 
 def health(served: ServedModel | None, modes: list[ModeSummary] | None, *, stale: bool, stuck: bool,
