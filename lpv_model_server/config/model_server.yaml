@@ -19,7 +19,8 @@
     expected_input_rate_min: 0.0 # Hz, diagnostics WARN below it; 0: no bound
     expected_input_rate_max: 0.0 # Hz, diagnostics WARN above it; 0: no bound
     hardware_id: ""              # diagnostics hardware_id; "": lpv_model_server@<host name>
-    input_batching: true         # under a backlog, serve the newest input (all are counted and monitored)
+    input_batching: true         # under a flood, serve the newest input (all are counted and monitored)
+    input_batch_over: 8          # ... a flood: more than this many inputs waiting (fewer: served in turn)
     qos_depth: 10                # input, response and diagnostics topics
     spin_mode: "wait"            # wait (no CPU when idle) or busy (polls: a whole core, lowest latency)
     # lpv/model is reliable, transient-local, keep-last 1 (a late subscriber gets the last model);

@@ -49,6 +49,7 @@ INVALID = {
     "expected_input_rate_max": ("-2.0", "expected_input_rate_max out of range"),
     "hardware_id": ("5", "hardware_id"),
     "input_batching": ("sometimes", "input_batching"),
+    "input_batch_over": ("-1", "input_batch_over out of range"),
     "qos_depth": ("0", "qos_depth out of range"),
     "spin_mode": ("spinning", "spin_mode must be one of"),
 }

@@ -9,6 +9,8 @@ inputs produced would have arrived before it.  Times are taken from the models' 
 from __future__ import annotations
 
 import math
+import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -171,6 +173,36 @@ def test_flood_of_input_leaves_the_node_serving_the_last_input(launch, grid: Lpv
     assert values_kv["mach"] == f"{last:.6g}" and values_kv["status"] == "OK"
     assert 20 < int(values_kv["inputs_received"]) <= n + len(burst) + 20
     assert client.proc.poll() is None
+
+
+@pytest.mark.parametrize(("batch_over", "in_turn"), [(100, True), (0, False)])
+def test_a_stalled_node_serves_a_short_backlog_in_turn_and_a_flood_by_its_newest(launch, grid: LpvGrid,
+                                                                                  batch_over: int,
+                                                                                  in_turn: bool) -> None:
+    # The node is stopped (SIGSTOP) while 40 inputs are published to it, reliably, into a 1000-deep input queue,
+    # and its models kept 1000 deep too; continued, it finds them as one backlog (or a few).  With
+    # input_batch_over 100 a backlog of 40 is a stall of the machine: every input gets its model, in order.  With
+    # 0 it is a flood: only the newest of each backlog is served (far fewer models), the last input's included.
+    client = launch("deadband:=0.0", f"input_batch_over:={batch_over}", "qos_depth:=1000",
+                    "qos_overrides./mach.subscription.reliability:=reliable",
+                    "qos_overrides./lpv/model.publisher.depth:=1000")
+    client.send(0.6)
+    n = len(client.models)
+    values = [float(v) for v in np.linspace(0.62, 0.7, 40)]
+    os.kill(client.proc.pid, signal.SIGSTOP)
+    try:
+        for v in values:
+            client.publish(v)
+    finally:
+        os.kill(client.proc.pid, signal.SIGCONT)
+    client.wait_for(lambda: any(m.mach == values[-1] for m in client.models[n:]), "the model of the last input")
+    got = [m.mach for m in client.models[n:]]
+    if in_turn:
+        assert got == values
+    else:
+        assert len(got) < len(values) // 2 and got[-1] == values[-1] and got == sorted(got)
+    for msg in client.models[n:]:
+        assert_is_interpolation(msg, grid.evaluate(msg.mach))
 
 
 def test_clamp_and_hold_statuses_and_live_parameter_changes(launch, grid: LpvGrid) -> None:

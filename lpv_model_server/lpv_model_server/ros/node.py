@@ -239,8 +239,13 @@ class ModelServerNode(LifecycleNode):
                                                 lo=0.0, hi=1e6))
         p("hardware_id", "", _desc("hardware_id of the diagnostics (default: lpv_model_server@<host name>)",
                                    read_only=True))
-        p("input_batching", True, _desc("under a backlog, serve only the newest input of it (the others are "
-                                        "counted and monitored); false: serve every input in turn", read_only=True))
+        p("input_batching", True, _desc("under a backlog of more than input_batch_over inputs, serve only the "
+                                        "newest input of it (the others are counted and monitored); false: serve "
+                                        "every input in turn", read_only=True))
+        p("input_batch_over", 8, _desc("under input batching, a backlog of up to this many inputs waiting behind "
+                                       "the one taken is still served input by input (a stall of the machine, "
+                                       "not a flood); 0: every backlog by its newest input", lo=0, hi=100000,
+                                       integer=True, read_only=True))
         p("qos_depth", 10, _desc("keep-last depth of the input, response and diagnostics topics (lpv/model: its "
                                  "QoS override parameters)", lo=1, hi=100000, integer=True, read_only=True))
         p("spin_mode", "wait", _desc("wait: block until work arrives (no CPU when idle); busy: poll without "
@@ -260,6 +265,7 @@ class ModelServerNode(LifecycleNode):
         self.entities: list[tuple[str, Any]] = []
         self.hardware_id = str(self.get_parameter("hardware_id").value) or f"lpv_model_server@{socket.gethostname()}"
         self.batching = bool(self.get_parameter("input_batching").value)
+        self.batch_over = int(self.get_parameter("input_batch_over").value)
         self.publish_policy = str(self.get_parameter("publish_policy").value)
         self.rate_timer: Any = None
         self.responder: _ResponseWorker | None = None
@@ -554,6 +560,12 @@ class ModelServerNode(LifecycleNode):
         """The samples waiting in a subscription's reader, oldest first (input batching; none without)."""
         return [msg for msg, _ in self._waiting(sub)] if self.batching else []
 
+    def _in_turn(self, n: int) -> bool:
+        """Whether ``n`` inputs taken at once (the one in hand and those waiting behind it) are served one by
+        one: without batching, or when no more than ``input_batch_over`` were waiting (a short stall of
+        the machine, which the node then catches up on); otherwise only the newest is served (a flood)."""
+        return not self.batching or n - 1 <= self.batch_over
+
     def _axis_callback(self, axis: str) -> Any:
         """The raw callback of ``axis``' Float64 topic.
 
@@ -571,7 +583,9 @@ class ModelServerNode(LifecycleNode):
                     return
                 values = [self._mach_of(data)] + [self._mach_of(d) for d in self._drain(self.axis_subs[axis])]
                 now_ns = self.get_clock().now().nanoseconds
-                self._take([{axis: v} for v in values], now_ns, now_ns)
+                updates = [{axis: v} for v in values]
+                for batch in [[u] for u in updates] if self._in_turn(len(updates)) else [updates]:
+                    self._take(batch, now_ns, now_ns)
 
             return on_value
 
@@ -584,7 +598,7 @@ class ModelServerNode(LifecycleNode):
             samples.sort(key=lambda sample: sample[0])  # stable: ties keep this sample first
             updates = [{name: self._mach_of(d)} for _, name, d in samples]
             now_ns = self.get_clock().now().nanoseconds
-            for batch in [updates] if self.batching else [[u] for u in updates]:
+            for batch in [[u] for u in updates] if self._in_turn(len(updates)) else [updates]:
                 self._take(batch, now_ns, now_ns)
 
         return on_sample
@@ -612,8 +626,12 @@ class ModelServerNode(LifecycleNode):
                 points.append(dict.fromkeys(axes, math.nan))
                 self.last_error = (f"input names {names} (with {len(vals)} values) do not match the grid's axes "
                                    f"{list(axes)}")
-        stamp = batch[-1].header.stamp
-        self._take(points, stamp.sec * _NS + stamp.nanosec)
+        stamps = [m.header.stamp.sec * _NS + m.header.stamp.nanosec for m in batch]
+        if self._in_turn(len(points)):
+            for point, stamp_ns in zip(points, stamps, strict=True):
+                self._take([point], stamp_ns)
+        else:
+            self._take(points, stamps[-1])
 
     def _take(self, updates: list[dict[str, float]], stamp_ns: int, now_ns: int | None = None) -> None:
         """Monitor every value of a batch (axis -> value per input), serve the newest point (every
