@@ -25,6 +25,7 @@ Survivors are listed with ``--report --survivors`` and shown with
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import re
@@ -62,6 +63,15 @@ MODULES: dict[str, tuple[str, ...]] = {
                  "tests/core/test_parameter_grid_properties.py"),
     "simulate": ("tests/core/test_simulate.py", "tests/core/test_simulate_edges.py"),
 }
+#: Second selections: the survivors of a module's selection above tested again in another configuration,
+#: name -> (module, pytest arguments, environment).  norms' compiled Hinf path (the Python side of the
+#: numba kernels: ``_CompiledResponse``, ``_compiled_square_eigenvalues``, the compiled branch of
+#: ``_hinf_shifted``) runs only with the kernels on: in the ``[compiled]`` variants of the norm tests and in
+#: tests/core/test_hinf_kernels.py.  Its row in the report is that of the module, both selections together.
+SECOND: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
+    "norms-compiled": ("norms", ("tests/core/test_norms.py", "tests/core/test_hinf_kernels.py",
+                                 "-k", "compiled or test_hinf_kernels"), {"LPV_MODEL_SERVER_JIT": "1"}),
+}
 #: mutmut's exit codes (mutmut/stats.py): 1 and 3 killed, 0 survived, 5 and 33 no test reaches the
 #: mutant, 36 and the CPU-limit signals timeout (counted as killed), None not yet tested.
 KILLED = {1, 3}
@@ -98,12 +108,70 @@ def staging(base: str | None, module: str) -> Path:
     return work
 
 
+def _digest(work: Path) -> str:
+    """A digest of the staging ``work``'s module source and of its whole test tree."""
+    digest = hashlib.sha256(_source(work.name).read_bytes())
+    tests = (work / "tests").resolve()
+    for path in sorted(tests.rglob("*.py")):
+        digest.update(path.relative_to(tests).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def _refresh_stats(work: Path, digest: str) -> bool:
+    """Drop mutmut's map of tests to functions when the module or the test tree changed since it was made.
+
+    mutmut collects the map once and afterwards only for tests it has not seen: a function added to
+    the module, or a test changed to call another function, would keep no (or too few) tests, and its
+    mutants would be reported as "no test reaches it" or as survivors.  Returns whether it was dropped.
+    """
+    marker = work / "stats-source.sha256"
+    stats = work / "mutants" / "mutmut-stats.json"
+    if stats.is_file() and marker.is_file() and marker.read_text() == digest:
+        return False
+    stats.unlink(missing_ok=True)
+    marker.write_text(digest)
+    return True
+
+
+def _line_map(work: Path, digest: str, env: dict[str, str]) -> tuple[Path, bool]:
+    """The map of which tests execute which lines of the module (scripts/mutation_lines.py), recorded
+    with one clean run of the selection when the module or the tests changed, and whether it was."""
+    out = work / "lines.json"
+    marker = work / "lines-source.sha256"
+    if out.is_file() and marker.is_file() and marker.read_text() == digest:
+        return out, False
+    start = time.monotonic()
+    subprocess.run(["nice", "-n", "10", str(ROOT / ".venv/bin/python"), "-m", "pytest", "--rootdir=.", "-q",
+                    "-p", "no:cacheprovider", "-p", "mutation_lines", *_selection(work.name)], cwd=work, check=True,
+                   env=dict(env, LPV_MUTATION_RECORD=str(out), LPV_MUTATION_MODULE=module_of(work.name)),
+                   stdout=subprocess.DEVNULL)
+    marker.write_text(digest)
+    print(f"[mutation] {work.name}: line map recorded in {time.monotonic() - start:.0f} s", file=sys.stderr)
+    return out, True
+
+
+def module_of(name: str) -> str:
+    """The core module of a selection's ``name`` (:data:`MODULES` or :data:`SECOND`)."""
+    return SECOND[name][0] if name in SECOND else name
+
+
+def _source(name: str) -> Path:
+    return ROOT / "lpv_model_server" / "lpv_model_server" / f"{module_of(name)}.py"
+
+
+def _selection(name: str) -> list[str]:
+    """pytest's arguments for the tests of the selection ``name``."""
+    if name in SECOND:
+        return list(SECOND[name][1])
+    return [*MODULES[name], "--ignore=tests/core/test_hinf_kernels.py"]
+
+
 def _pyproject(module: str) -> str:
     """The project's ``pyproject.toml`` with ``[tool.mutmut]`` narrowed to ``module`` and its tests."""
     text = (ROOT / "pyproject.toml").read_text()
     settings = dict(tomllib.loads(text)["tool"]["mutmut"])
-    settings["only_mutate"] = [f"lpv_model_server/{module}.py"]
-    settings["pytest_add_cli_args_test_selection"] = [*MODULES[module], "--ignore=tests/core/test_hinf_kernels.py"]
+    settings["only_mutate"] = [f"lpv_model_server/{module_of(module)}.py"]
+    settings["pytest_add_cli_args_test_selection"] = _selection(module)
     # JSON strings, lists and booleans are TOML values.
     section = "[tool.mutmut]\n" + "".join(f"{key} = {json.dumps(value)}\n" for key, value in settings.items())
     start = re.search(r"^\[tool\.mutmut\]\s*$", text, re.MULTILINE)
@@ -122,8 +190,8 @@ def _link(path: Path, target: Path) -> None:
 
 
 def results(work: Path) -> dict[str, dict[str, int | None]]:
-    """``module -> {mutant name -> exit code}`` from the result file of the module's staging ``work``."""
-    meta = work / "mutants" / "lpv_model_server" / f"{work.name}.py.meta"
+    """``selection -> {mutant name -> exit code}`` from the result file of the selection's staging ``work``."""
+    meta = work / "mutants" / "lpv_model_server" / f"{module_of(work.name)}.py.meta"
     return {work.name: _read_meta(meta)} if meta.is_file() else {}
 
 
@@ -144,13 +212,12 @@ def survived(code: int | None) -> bool:
 
 
 def combined(base: Path, work: Path) -> dict[str, dict[str, int | None]]:
-    """The base staging's results, with those retested in ``work`` (its survivors) taken from there."""
-    out = results(base)
-    for module, codes in results(work).items():
-        for name, code in codes.items():
-            if code is not None and survived(out.get(module, {}).get(name)):
-                out[module][name] = code
-    return out
+    """The base staging's results, with those retested in ``work`` (its survivors) taken from there, under
+    ``work``'s name."""
+    first = results(base).get(base.name, {})
+    again = results(work).get(work.name, {})
+    return {work.name: {name: again[name] if survived(code) and again.get(name) is not None else code
+                        for name, code in first.items()}}
 
 
 def report(label: str, res: dict[str, dict[str, int | None]], modules: list[str], *, survivors: bool) -> None:
@@ -180,25 +247,43 @@ def report(label: str, res: dict[str, dict[str, int | None]], modules: list[str]
               f"{n['no test']:>7} {n['untested']:>8} {score:>6}")
 
 
-def run(work: Path, *, jobs: int, retest: bool, only: Path | None) -> None:
+def run(work: Path, *, jobs: int, retest: bool, only: Path | None, lines: bool) -> None:
     """Run mutmut on the not yet tested mutants of the staging ``work``'s module (and, with ``retest``,
-    its survivors); with ``only``, on the survivors of that staging directory's run instead."""
+    its survivors); with ``only``, on the survivors of that staging directory's run instead.  With
+    ``lines``, each mutant runs only the tests that execute the statement it changes."""
     module = work.name
     res = results(work).get(module, {})
+    digest = _digest(work)
+    env = dict(os.environ, LPV_MODEL_SERVER_JIT="0",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT / "scripts"), os.environ.get("PYTHONPATH")])))
+    env.update(SECOND[module][2] if module in SECOND else {})
+    stale = _refresh_stats(work, digest)
+    if stale:
+        print(f"[mutation] {module}: module or tests changed, mutmut's test map is collected again", file=sys.stderr)
+    if lines:
+        line_map, fresh = _line_map(work, digest, env)
+        stale = stale or fresh
+        env.update(LPV_MUTATION_LINES=str(line_map),
+                   PYTEST_ADDOPTS=" ".join(filter(None, [os.environ.get("PYTEST_ADDOPTS"), "-p mutation_lines"])))
+    # Tried again: mutants without a test of their function (33, decided without running anything)
+    # always; every survivor when the module, the tests or the maps changed (its verdict was reached
+    # with other tests); those without a test of their line (pytest's 5) when every test is to run.
+    retry = {name for name, code in res.items()
+             if code == 33 or (survived(code) and stale) or (code == 5 and not lines)}
     if only is not None:
-        names = [name for name, code in results(only).get(module, {}).items()
-                 if survived(code) and (retest or res.get(name) is None)]
+        names = [name for name, code in results(only).get(only.name, {}).items()
+                 if survived(code) and (retest or res.get(name) is None or name in retry)]
         if not names:
             print(f"[mutation] {module}: no survivors of {only.parent.name} left to test", file=sys.stderr)
             return
     elif res:
-        names = [name for name, code in res.items() if code is None or (retest and survived(code))]
+        names = [name for name, code in res.items()
+                 if code is None or name in retry or (retest and survived(code))]
         if not names:
             print(f"[mutation] {module}: nothing left to test", file=sys.stderr)
             return
     else:  # first run: mutmut generates the mutants and tests them all
         names = []
-    env = dict(os.environ, LPV_MODEL_SERVER_JIT="0")
     start = time.monotonic()
     # nice: the cores are shared; each of mutmut's children runs the tests covering one mutant.
     code = subprocess.run(["nice", "-n", "10", str(ROOT / ".venv/bin/mutmut"), "run", "--max-children", str(jobs),
@@ -209,24 +294,30 @@ def run(work: Path, *, jobs: int, retest: bool, only: Path | None) -> None:
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("modules", nargs="*", choices=[[], *MODULES], metavar="MODULE",
-                    help=f"core modules to test, one after the other (default: all of {', '.join(MODULES)})")
+    ap.add_argument("modules", nargs="*", choices=[[], *MODULES, *SECOND], metavar="MODULE",
+                    help="core modules (or second selections) to test, one after the other "
+                         f"(default: all of {', '.join([*MODULES, *SECOND])})")
     ap.add_argument("--base", metavar="REV", help="use the tests of this git revision instead of the working tree's")
     ap.add_argument("--jobs", type=int, default=2, help="mutmut's parallel children (default 2)")
     ap.add_argument("--retest-survivors", action="store_true", help="test the surviving mutants again")
     ap.add_argument("--survivors-of", metavar="REV",
                     help="test (with the working tree's tests) only the survivors of the run with --base REV")
+    ap.add_argument("--all-tests", action="store_true",
+                    help="run every test that calls a mutant's function, not only those that execute its line")
     ap.add_argument("--report", action="store_true", help="only print the scores")
     ap.add_argument("--survivors", action="store_true", help="with --report: list the surviving mutants")
     args = ap.parse_args(argv)
-    modules = list(args.modules) or list(MODULES)
+    modules = list(args.modules) or [*MODULES, *SECOND]
     res: dict[str, dict[str, int | None]] = {}
     before: dict[str, dict[str, int | None]] = {}
     for module in modules:
         work = staging(args.base, module)
-        only = staging(args.survivors_of, module) if args.survivors_of else None
+        if module in SECOND:  # the survivors of the module's own selection (same base)
+            only: Path | None = staging(args.base, module_of(module))
+        else:
+            only = staging(args.survivors_of, module) if args.survivors_of else None
         if not args.report:
-            run(work, jobs=args.jobs, retest=args.retest_survivors, only=only)
+            run(work, jobs=args.jobs, retest=args.retest_survivors, only=only, lines=not args.all_tests)
         if only is None:
             res.update(results(work))
         else:
