@@ -48,6 +48,64 @@ def test_agssd_hand_computed() -> None:
     assert red.retained == (0, 2)
 
 
+def test_agssd_evaluates_the_distances_of_algorithm_2_only() -> None:
+    # The distances Algorithm 2 computes on the hand-computed example above: from 0 up to the first one
+    # above delta (k = 3), from 2 (k = 1, 2), from 3 (k = 1); at i = p - 2 it retains the last point
+    # without computing ||G^4 - G^5||.
+    red = agssd(real_mode_models([0.0, 1.0, 2.0, 3.0, 10.0, 11.0]), delta=2.5 / np.sqrt(2), criterion="agssd")
+    assert set(red.evaluated) == {(0, 1), (0, 2), (0, 3), (2, 3), (2, 4), (3, 4)}
+
+
+def test_agssd_keeps_only_the_ends_when_every_distance_is_within_delta() -> None:
+    # Every distance from point 0 is within delta (|g_0 - g_k| / sqrt 2 <= 3 / sqrt 2): Algorithm 2 extends
+    # k up to the last point, which it retains; nothing else.
+    ms = real_mode_models([0.0, 1.0, 2.0, 3.0])
+    red = agssd(ms, delta=3.0 / np.sqrt(2) * (1 + 1e-12), criterion="agssd")
+    assert red.retained == (0, 3)
+    assert set(red.evaluated) == {(0, 1), (0, 2), (0, 3)}
+
+
+def _kinked_gains(m: int, p: int) -> list[float]:
+    """``0.003 i^2`` up to point ``m``, then rising by 0.6 a point: the closed-form errors of spans within
+    either part are below 0.08 (0 after the kink), those of every span across point ``m`` above 0.18."""
+    return [0.003 * i * i if i <= m else 0.003 * m * m + 0.6 * (i - m) for i in range(p)]
+
+
+def _closed_form_worst(ms: list[ModalModel], gains: list[float], i: int, k: int) -> float:
+    """Worst H2 interpolation error of the span ``(i, k)`` of :func:`real_mode_models`:
+    ``|g_j - ((1 - t) g_i + t g_k)| ||1/(s+1)||_2`` with ``||1/(s+1)||_2 = 1/sqrt 2``."""
+    par = [m.parameter for m in ms]
+    out = 0.0
+    for j in range(i + 1, k):
+        t = (par[j] - par[i]) / (par[k] - par[i])
+        out = max(out, abs(gains[j] - ((1 - t) * gains[i] + t * gains[k])) / np.sqrt(2))
+    return out
+
+
+@pytest.mark.parametrize("m", [9, 12])
+@pytest.mark.parametrize("criterion", ["interpolation", "optimal"])
+def test_a_kink_is_retained_with_many_candidate_predecessors(m: int, criterion: Criterion) -> None:
+    # Gains quadratic up to point m, then linear with a kink at m (delta 0.12 between the parts' errors and
+    # those across m): the only sub-grid of 3 points is (0, m, p - 1), and it is the fewest
+    # (any span across m fails).  For "optimal", point m + 1 has m candidate predecessors of count 2, ordered by
+    # their worst error (increasing with i here), so that m is in the second batch of 8 candidates: at m = 9 the
+    # 9th, at m = 12 behind three that are tried and rejected again if the batch is repeated.
+    p = m + 4
+    gains = _kinked_gains(m, p)
+    ms = real_mode_models(gains)
+    delta = 0.12
+    red = agssd(ms, delta=delta, criterion=criterion)
+    assert red.retained == (0, m, p - 1)
+    assert_grid_promise(red, ms)
+    # Every recorded span error is a lower bound of the span's worst error (its value for the spans used), and
+    # a span the greedy criterion rejected carries an error above delta.
+    for (i, k), e in red.evaluated.items():
+        ref = _closed_form_worst(ms, gains, i, k)
+        assert e <= ref * (1 + 1e-9) + 1e-7, (i, k, e, ref)
+        if criterion == "interpolation" and k > min(r for r in red.retained if r > i):
+            assert e > delta, (i, k, e)
+
+
 def test_agssd_covers_envelope_for_tiny_grids() -> None:
     assert agssd(real_mode_models([0.0, 5.0]), delta=1.0).retained == (0, 1)
     assert agssd(real_mode_models([0.0]), delta=1.0).retained == (0,)
@@ -100,6 +158,32 @@ def test_optimal_is_minimal_and_meets_the_bound(smooth_set, metric: str) -> None
     fewer = len(best.retained) - 1
     inner = range(1, 11)
     assert not any(ok((0, *c, 11)) for c in combinations(inner, fewer - 2)) if fewer >= 2 else True
+
+
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+@pytest.mark.parametrize("criterion", ["interpolation", "optimal"])
+def test_an_error_equal_to_delta_is_within_the_bound_on_one_axis(smooth_set, criterion: Criterion,
+                                                                  metric: str) -> None:
+    # The bound is inclusive (<=) on the 1-D path (screened H2 and exact Hinf profiles), with delta equal to the
+    # very float the search compares: the worst error it recorded for a span it used.  w = the largest of those
+    # (interpolation: every span it accepted; optimal: the spans of its result).  At delta = w each of them is
+    # still admissible and the result is the same; one ulp below w, the span whose worst is w is not, and the
+    # result changes.
+    ms, _ = smooth_set(p=12, m=4, seed=5)
+    res = align_modes(ms, metric=metric)
+    d0 = 0.3 * agssd(res, delta=1e9, criterion="interpolation", metric=metric).max_error
+    red = agssd(res, delta=d0, criterion=criterion, metric=metric)
+    assert len(red.retained) > 2
+    if criterion == "interpolation":
+        nxt = dict(itertools.pairwise(red.retained))
+        used = [(i, k) for i, k in red.evaluated if i in nxt and k <= nxt[i]]
+    else:
+        used = list(itertools.pairwise(red.retained))
+    w = max(red.evaluated[s] for s in used if s[1] > s[0] + 1)
+    assert w <= d0
+    assert agssd(res, delta=w, criterion=criterion, metric=metric).retained == red.retained
+    assert agssd(res, delta=float(np.nextafter(w, -np.inf)), criterion=criterion,
+                 metric=metric).retained != red.retained
 
 
 def test_interpolate_modal_exact_at_nodes(smooth_set) -> None:
