@@ -71,37 +71,49 @@ def _kinked_gains(m: int, p: int) -> list[float]:
     return [0.003 * i * i if i <= m else 0.003 * m * m + 0.6 * (i - m) for i in range(p)]
 
 
-def _closed_form_worst(ms: list[ModalModel], gains: list[float], i: int, k: int) -> float:
-    """Worst H2 interpolation error of the span ``(i, k)`` of :func:`real_mode_models`:
+def _closed_form_error(ms: list[ModalModel], gains: list[float], i: int, j: int, k: int) -> float:
+    """H2 interpolation error at ``j`` of the span ``(i, k)`` of :func:`real_mode_models`:
     ``|g_j - ((1 - t) g_i + t g_k)| ||1/(s+1)||_2`` with ``||1/(s+1)||_2 = 1/sqrt 2``."""
     par = [m.parameter for m in ms]
-    out = 0.0
-    for j in range(i + 1, k):
-        t = (par[j] - par[i]) / (par[k] - par[i])
-        out = max(out, abs(gains[j] - ((1 - t) * gains[i] + t * gains[k])) / np.sqrt(2))
-    return out
+    t = (par[j] - par[i]) / (par[k] - par[i])
+    return float(abs(gains[j] - ((1 - t) * gains[i] + t * gains[k])) / np.sqrt(2))
 
 
+def _closed_form_worst(ms: list[ModalModel], gains: list[float], i: int, k: int) -> float:
+    """Worst closed-form error of the span ``(i, k)`` (0 without dropped points)."""
+    return max((_closed_form_error(ms, gains, i, j, k) for j in range(i + 1, k)), default=0.0)
+
+
+@pytest.mark.parametrize("scale", [1.0, 50.0])
 @pytest.mark.parametrize("m", [9, 12])
 @pytest.mark.parametrize("criterion", ["interpolation", "optimal"])
-def test_a_kink_is_retained_with_many_candidate_predecessors(m: int, criterion: Criterion) -> None:
-    # Gains quadratic up to point m, then linear with a kink at m (delta 0.12 between the parts' errors and
+def test_a_kink_is_retained_with_many_candidate_predecessors(m: int, criterion: Criterion, scale: float) -> None:
+    # Gains quadratic up to point m, then linear with a kink at m (delta = 0.12 scale, between the parts' errors and
     # those across m): the only sub-grid of 3 points is (0, m, p - 1), and it is the fewest
     # (any span across m fails).  For "optimal", point m + 1 has m candidate predecessors of count 2, ordered by
     # their worst error (increasing with i here), so that m is in the second batch of 8 candidates: at m = 9 the
-    # 9th, at m = 12 behind three that are tried and rejected again if the batch is repeated.
+    # 9th, at m = 12 behind three that are tried and rejected again if the batch is repeated.  Errors scale
+    # with the gains: at scale 50, delta = 6 > 2, and the admissible span (0, 12) has errors up to 3.8, above
+    # sqrt(2 delta) (the screening compares squared errors with delta^2).
     p = m + 4
-    gains = _kinked_gains(m, p)
+    gains = [scale * g for g in _kinked_gains(m, p)]
     ms = real_mode_models(gains)
-    delta = 0.12
+    delta = 0.12 * scale
     red = agssd(ms, delta=delta, criterion=criterion)
     assert red.retained == (0, m, p - 1)
-    assert_grid_promise(red, ms)
+    # The promise, against the closed form; the H2 of a difference resolves errors down to about sqrt(eps) times
+    # the models' norm (the gains, up to 3.2 scale), hence the absolute tolerance.
+    atol = 3e-8 * max(gains)
+    assert set(red.dropped_errors) == set(range(p)) - {0, m, p - 1}
+    for j, e in red.dropped_errors.items():
+        i, k = (0, m) if j < m else (m, p - 1)
+        ref = _closed_form_error(ms, gains, i, j, k)
+        assert e == pytest.approx(ref, rel=1e-9, abs=atol) and ref <= delta, (j, e, ref)
     # Every recorded span error is a lower bound of the span's worst error (its value for the spans used), and
     # a span the greedy criterion rejected carries an error above delta.
     for (i, k), e in red.evaluated.items():
         ref = _closed_form_worst(ms, gains, i, k)
-        assert e <= ref * (1 + 1e-9) + 1e-7, (i, k, e, ref)
+        assert e <= ref * (1 + 1e-9) + atol, (i, k, e, ref)
         if criterion == "interpolation" and k > min(r for r in red.retained if r > i):
             assert e > delta, (i, k, e)
 
@@ -286,7 +298,7 @@ def test_interpolate_modal_is_the_elementwise_lerp_with_its_eigenvalues(smooth_s
     ms, _ = smooth_set(p=3, m=3, real_modes=1, seed=3)
     d = np.arange(10.0).reshape(5, 2)
     named = tuple(StateSpaceModel(m.a, m.b, m.c, d + k, m.e, input_names=["u1", "u2"], disturbance_names=["gust"],
-                                  output_names=[f"y{j}" for j in range(5)]) for k, m in enumerate(ms.models))
+                                  output_names=[f"tip{j}" for j in range(5)]) for k, m in enumerate(ms.models))
     res = align_modes(modal_form_set(ModelSet(ms.parameter, named, ms.rigid_states)))
     a, b = res.models[0], res.models[2]
     t = 0.3
@@ -296,7 +308,7 @@ def test_interpolate_modal_is_the_elementwise_lerp_with_its_eigenvalues(smooth_s
         np.testing.assert_allclose(getattr(out.model, name), 0.7 * x0 + 0.3 * x1, rtol=1e-15, atol=1e-15)
     np.testing.assert_allclose(out.model.d, d + 0.6, rtol=1e-15)
     assert (out.model.state_names, out.model.input_names, out.model.disturbance_names, out.model.output_names) == (
-        a.model.state_names, ("u1", "u2"), ("gust",), tuple(f"y{j}" for j in range(5)))
+        a.model.state_names, ("u1", "u2"), ("gust",), tuple(f"tip{j}" for j in range(5)))
     assert out.n_rigid == 2 and out.block_sizes == a.block_sizes and out.parameter == 0.61
     np.testing.assert_allclose(out.eigenvalues, 0.7 * a.eigenvalues + 0.3 * b.eigenvalues, rtol=1e-14)
     aero = np.linalg.eigvals(out.model.a[2:, 2:])

@@ -12,6 +12,7 @@ interpolated aligned matrices of the cell's retained corners (``scipy.interpolat
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -120,6 +121,21 @@ def test_agssd_holds_eq14_on_every_line(aligned: AlignmentResult) -> None:
 def test_optimal_refuses_an_enumeration_beyond_its_limit(aligned: AlignmentResult) -> None:
     with pytest.raises(GridError, match=r"would enumerate .* sub-grids .* use criterion 'interpolation'"):
         agssd(aligned, delta=0.3, criterion="optimal", max_enumeration=1)
+
+
+def test_optimal_enumerates_up_to_its_limit_inclusive(aligned: AlignmentResult) -> None:
+    # The refusal names the grid and the count of sub-grids it would enumerate; a limit equal to that count is
+    # allowed (the limit is inclusive) and gives the optimum found without a limit.
+    with pytest.raises(GridError, match=r"on this 5 x 4 grid would enumerate (\d+) sub-grids") as info:
+        agssd(aligned, delta=0.3, criterion="optimal", max_enumeration=1)
+    match = re.search(r"enumerate (\d+) sub-grids", str(info.value))
+    assert match is not None
+    n = int(match.group(1))
+    assert n > 1
+    at_limit = agssd(aligned, delta=0.3, criterion="optimal", max_enumeration=n)
+    assert at_limit.retained_axes == agssd(aligned, delta=0.3, criterion="optimal").retained_axes
+    with pytest.raises(GridError, match=f"would enumerate {n} sub-grids"):
+        agssd(aligned, delta=0.3, criterion="optimal", max_enumeration=n - 1)
 
 
 def test_three_axes(aligned: AlignmentResult) -> None:
