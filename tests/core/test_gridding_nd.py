@@ -138,6 +138,22 @@ def test_optimal_enumerates_up_to_its_limit_inclusive(aligned: AlignmentResult) 
         agssd(aligned, delta=0.3, criterion="optimal", max_enumeration=n - 1)
 
 
+@pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
+def test_an_axis_of_two_values_keeps_both(criterion: str) -> None:
+    # Both ends of every axis are always retained: an axis of two values keeps both, however large delta is.
+    al = align_modes(modal_set({"mach": np.linspace(0.5, 0.9, 5), "altitude": [0.0, 9000.0]}))
+    red = agssd(al, delta=1e6, criterion=criterion)
+    assert red.retained_axes == ((0, 4), (0, 1))
+
+
+def test_optimal_below_every_error_keeps_the_whole_grid(aligned: AlignmentResult) -> None:
+    # With delta below the smallest interpolation error of any point, no point can be dropped: the optimum is
+    # the whole grid, with no dropped point (largest error 0, at no point).
+    red = agssd(aligned, delta=1e-14, criterion="optimal")
+    assert red.retained_axes == ((0, 1, 2, 3, 4), (0, 1, 2, 3))
+    assert red.dropped_errors == {} and red.max_error == 0.0 and red.max_error_point == -1
+
+
 def test_three_axes(aligned: AlignmentResult) -> None:
     axes = {"mach": np.linspace(0.5, 0.9, 4), "altitude": [0.0, 4500.0, 9000.0], "mass": [40e3, 50e3, 60e3]}
     al = align_modes(modal_set(axes))
