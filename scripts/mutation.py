@@ -20,6 +20,11 @@ NumPy Hinf code is the one mutated, so the tests run with ``LPV_MODEL_SERVER_JIT
 kernels are checked against it in tests/core/test_hinf_kernels.py, which is not part of the run).
 Survivors are listed with ``--report --survivors`` and shown with
 ``cd <staging>/<module> && ../../.venv/bin/mutmut show NAME``.
+
+mutmut's map of tests to functions is collected again whenever the module or a test file changed (then the
+survivors are tried again), and each mutant runs only the tests that execute its statement
+(scripts/mutation_lines.py; ``--all-tests``: every test of its function).  :data:`SECOND` selections test a
+module's survivors again in another configuration (``norms-compiled``: the compiled Hinf kernels on).
 """
 
 from __future__ import annotations
