@@ -120,7 +120,7 @@ class Executor:
         """How to cut ``total`` vectorised evaluations into calls of :meth:`map`: here one call for all."""
         return [slice(0, total)] if total else []
 
-    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
+    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str, keep: bool = True,
             **constants: Any) -> list[R]:
         """``[fn(**{name: seq[i] for name, seq in over.items()}, **constants) for i in range(len)]``.
 
@@ -133,6 +133,9 @@ class Executor:
             objects (each is then shared on its own).
         stage : str, keyword-only
             Name of the work, for the progress bar.
+        keep : bool, keyword-only
+            On a cluster: whether the results stay on the workers, for later tasks that get them as
+            arguments (``False``: results that only the client reads, released once it has them).
         **constants
             Keyword arguments of every call.
 
@@ -345,7 +348,7 @@ class DaskExecutor(Executor):
         bounds = [total * q // n for q in range(n + 1)] if n else []
         return [slice(lo, hi) for lo, hi in itertools.pairwise(bounds)]
 
-    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
+    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str, keep: bool = True,
             **constants: Any) -> list[R]:
         from distributed import KilledWorker, as_completed
 
@@ -379,7 +382,7 @@ class DaskExecutor(Executor):
             if fut.status == "finished":
                 for pos, (n, v) in enumerate(zip(batches[b], value, strict=True)):
                     results[n] = v
-                    if self._is_shared(v):
+                    if keep and self._is_shared(v):
                         self._refs[id(v)] = (v, fut, pos)
                 done += 1
                 self.progress(stage, done, len(batches))

@@ -282,7 +282,8 @@ def _cumulative_answer(profile: Profile, bound: float) -> Answer:
 
 
 class _Checker(Protocol):
-    """What the 1-D criteria call: :meth:`_Spans.admissible` (in process) or :meth:`_Ahead.admissible`."""
+    """What the 1-D criteria call: :meth:`_Spans.admissible` (in process), :meth:`_Ahead.admissible` or
+    :meth:`_Trial.admissible` (on a cluster)."""
 
     def admissible(self, spans: Sequence[tuple[int, int]],
                    delta: float) -> dict[tuple[int, int], tuple[bool, float]]: ...  # pragma: no cover
@@ -993,9 +994,12 @@ STAGE_POINTS = 24
 #: Batches of points per span that the first map of a stage of the ``"optimal"`` search evaluates: the
 #: middle point (on a line all spans' at once; the bulk of the spans the search asks about are rejected by it).
 OPTIMAL_DEPTH = 1
-#: Trial runs of a stage of the ``"optimal"`` search (each followed by a map of what it lacked) before the
-#: programme is run with the client checking what is still open.
-MAX_TRIALS = 64
+#: Trial runs per point of a stage of the ``"optimal"`` search (each followed by a map of what it lacked)
+#: before the programme is run with the client checking what is still open.
+TRIALS_PER_POINT = 8
+#: Points a trial runs past its first guess (the later ones wait for the next trials: their guesses would
+#: rest on the guesses before them, and running them costs the client time).
+TRIAL_POINTS = 8
 
 
 class _Ahead:
@@ -1008,18 +1012,20 @@ class _Ahead:
       points of every ``(i, k')`` whose ``i`` is in the levels the programme is expected to visit.  Then
       the programme is run over the stage on a copy of its state (a *trial*): a span whose profile does
       not decide it at the bound asked is guessed admissible with the largest error its profile shows,
-      and a span without a profile rejected; what the trial lacked (whole profiles, first points) is
-      computed in one map, and the trial is run again.  A trial that lacked nothing took the decisions
-      of the programme itself, and its state is kept.  So the client only decides; after
-      :data:`MAX_TRIALS` trials it checks what is still open itself.
+      and a span without a profile rejected (:class:`_Trial`); what the trial lacked (whole profiles at
+      the bound asked, first points) is computed in one map, and the trial is run again.  The points a
+      trial decided before its first guess were decided as by the programme itself: their state is
+      kept, and the next trial starts after them.  So the client only decides; after
+      :data:`TRIALS_PER_POINT` trials per point it checks what is still open itself.
     * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
       ``i``, at ``delta``.  When a span is not computed yet, a stage computes ``(i, k)`` to
       ``(i, k + w - 1)`` whole, ``w`` twice the longest span asked about so far (at least two per part).
 
-    Profiles are computed at ``delta``, the largest bound the search uses, and the checker's
-    ``answer`` gives from them exactly what it computes at the bound asked, so the search decides as
-    in process (it computes some spans it does not ask about).  :meth:`pair` gives AGSSD's
-    distances instead (``task`` :func:`_pair_norms`).
+    Profiles are computed at ``delta``, the largest bound the search uses (whole ones of the trials at
+    the bound asked), and the checker's ``answer`` gives from a profile exactly what it computes at
+    any bound up to the one the profile was computed at, so the search decides as in process (it
+    computes some spans it does not ask about).  :meth:`pair` gives AGSSD's distances instead
+    (``task`` :func:`_pair_norms`).
 
     Parameters
     ----------
@@ -1034,7 +1040,7 @@ class _Ahead:
     plan : {"all-before", "extend"}
     task : callable
         :func:`_span_profiles`, :func:`_tensor_profiles` or :func:`_pair_norms`, called with ``spans``
-        (a part), ``bound`` and ``depth`` (not for pairs) and ``shared``.
+        (a part), ``bounds`` (one per span) and ``depth`` (not for pairs) and ``shared``.
     shared : dict
         The task's other keyword arguments (the checker without its models, ...): sent to every
         worker once.
@@ -1080,14 +1086,16 @@ class _Ahead:
                  for spans, depth in ((first, OPTIMAL_DEPTH), (rest, None)) if spans[q::n]]
         bounds = [[self.delta if depth else whole[s] for s in spans] for spans, depth in calls]
         res = self.executor.map(self.task, {"spans": [c[0] for c in calls], "bounds": bounds,
-                                            "depth": [c[1] for c in calls]}, stage="grid reduction", **self.shared)
+                                            "depth": [c[1] for c in calls]}, stage="grid reduction", keep=False,
+                                **self.shared)
         for (spans, _), at, got in zip(calls, bounds, res, strict=True):
             self.cache.update(zip(spans, zip(got, at, strict=True), strict=True))
 
-    def _answer(self, span: tuple[int, int], bound: float) -> tuple[bool, Answer]:
-        """Whether the cache has a profile of ``span`` computed at ``bound`` or above, and its answer at ``bound``."""
+    def _answer(self, span: tuple[int, int], bound: float) -> Answer:
+        """The answer at ``bound`` of the cached profile of ``span`` (``None`` without one computed at ``bound``
+        or above: a profile decides only up to the bound it was computed at)."""
         pr, at = self.cache.get(span, ((), -1.0))
-        return at >= bound, self.checker.answer(pr, bound) if at >= bound else None
+        return self.checker.answer(pr, bound) if at >= bound else None
 
     def search(self, prog: _Programme, evaluated: dict[tuple[int, int], float]) -> None:
         """Run the ``"optimal"`` programme ``prog`` over every point, in stages (see the class documentation)."""
@@ -1096,7 +1104,7 @@ class _Ahead:
             keys, end = self._stage(k, prog.count)
             self.cache = {}
             self._compute(keys)
-            for _ in range(MAX_TRIALS):
+            for _ in range(TRIALS_PER_POINT * (end - k)):
                 trial, guess = prog.copy(), _Trial(self)
                 scratch: dict[tuple[int, int], float] = {}
                 exact = end  # the points before it were decided without a guess: as the programme itself
@@ -1104,6 +1112,8 @@ class _Ahead:
                     trial.step(q, self.delta, guess, scratch)
                     if exact == end and guess.guesses:
                         exact = q
+                    if q >= exact + TRIAL_POINTS:
+                        break
                 prog.keep(trial, k, exact)
                 evaluated.update((s, e) for s, e in scratch.items() if s[1] < exact)
                 k = exact
@@ -1126,14 +1136,15 @@ class _Ahead:
             groups = [keys[q::n] for q in range(n)]  # dealt out in turn, as in _compute
             how: dict[str, list[Any]] = {} if self.task is _pair_norms else {
                 "bounds": [[self.delta] * len(g) for g in groups], "depth": [None] * n}
-            res = self.executor.map(self.task, {"spans": groups, **how}, stage="grid reduction", **self.shared)
+            res = self.executor.map(self.task, {"spans": groups, **how}, stage="grid reduction", keep=False,
+                                    **self.shared)
             self.cache = {s: (pr, self.delta) for group, got in zip(groups, res, strict=True)
                           for s, pr in zip(group, got, strict=True)}
         return [self.cache[s][0] for s in asked]
 
     def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
         """:meth:`_Spans.admissible` of the checker at ``delta`` (at most the criterion's bound); what the
-        profiles do not decide (``"all-before"``: only after :data:`MAX_TRIALS` trials) is checked here."""
+        profiles do not decide (``"all-before"``: only once a stage's trials ran out) is checked here."""
         if delta > self.delta:
             raise ValueError(f"bound {delta} above the profiles' {self.delta}")
         if self.plan == "extend":
@@ -1141,7 +1152,7 @@ class _Ahead:
         out: dict[tuple[int, int], tuple[bool, float]] = {}
         open_: list[tuple[int, int]] = []
         for s in spans:
-            ans = self._answer(s, delta)[1]
+            ans = self._answer(s, delta)
             if ans is None:
                 open_.append(s)
             else:
@@ -1182,15 +1193,14 @@ class _Trial:
                 self.guesses += 1
                 out[s] = (False, float("inf"))
                 continue
-            fits, ans = self.ahead._answer(s, delta)
+            ans = self.ahead._answer(s, delta)
             if ans is None:
                 if delta >= self.ahead.delta or s[1] not in self.guessed:
                     self.whole[s] = delta
                 self.guessed.add(s[1])
                 self.guesses += 1
                 # At bound 0 a profile answers with the largest error it shows (0 if none).
-                shown = self.ahead.checker.answer(self.ahead.cache[s][0], 0.0) if fits else None
-                ans = (True, (shown or (False, 0.0))[1])
+                ans = (True, (self.ahead.checker.answer(self.ahead.cache[s][0], 0.0) or (False, 0.0))[1])
             out[s] = ans
         return out
 
