@@ -72,21 +72,20 @@ only admissible ones cost ``k - i - 1``: about ``O(p^2 + p L^2)`` norms for
 admissible spans of length up to ``L``, instead of ``C(p, 3)``.  The reported
 errors at the dropped points are evaluated in full on the final grid.
 
-On a cluster (an executor of :mod:`.distributed`) the searches' decisions stay here and their
-norms run as tasks, computed ahead in stages (:class:`_Ahead`): the greedy extension's and AGSSD's
-next spans or distances from the current point; for ``"optimal"`` first the middle point of every
-span the programme is about to ask about (which rejects most of them), then, found by trial runs
-of the programme over the stage, the spans it leaves open, whole, a map per trial.  A span's
-record (its *profile*) is computed at ``delta`` and read at the bound the search asks, so the
-search takes the same decisions and reports the same errors as in process (to rounding: the first
-points of many spans are screened in one batch).
+On a cluster (an executor of :mod:`.distributed`) the searches stay here and their norms run as
+tasks, computed ahead in stages (:class:`_Ahead`): the greedy extension's and AGSSD's next spans
+or distances from the current point; for ``"optimal"`` the middle point of every span the
+programme is about to ask about, which rejects most of them, the rest being checked here.  A
+span's record (its *profile*) is computed at ``delta`` and read at the bound the search asks, so
+the search takes the same decisions and reports the same errors as in process (to rounding: the
+first points of many spans are screened in one batch).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -263,7 +262,7 @@ def _screened_answer(profile: Profile, bound: float) -> Answer:
     d2 = float(bound) ** 2
     for r, test in enumerate(tests):
         if test > d2:
-            # (the first batch alone without NumPy: a search reads millions of such answers)
+            # (the first batch alone without NumPy: a search reads hundreds of thousands of such answers)
             shown = values[0] if r == 0 else float(np.max(values[:r + 1]))
             return False, math.sqrt(max(shown, 0.0))
     return None if worst is None else (not worst > bound, worst)
@@ -282,8 +281,7 @@ def _cumulative_answer(profile: Profile, bound: float) -> Answer:
 
 
 class _Checker(Protocol):
-    """What the 1-D criteria call: :meth:`_Spans.admissible` (in process), :meth:`_Ahead.admissible` or
-    :meth:`_Trial.admissible` (on a cluster)."""
+    """What the 1-D criteria call: :meth:`_Spans.admissible` (in process) or :meth:`_Ahead.admissible`."""
 
     def admissible(self, spans: Sequence[tuple[int, int]],
                    delta: float) -> dict[tuple[int, int], tuple[bool, float]]: ...  # pragma: no cover
@@ -655,42 +653,32 @@ def interpolation_errors(models: Sequence[ModalModel], i: int, k: int, *, metric
     return _Interpolant(models, metric=metric, sigma=sigma, tol=tol).span(i, k)
 
 
-class _Programme:
-    """The state of :func:`_optimal`'s dynamic programme over ``p`` points: per point its count of
-    retained points, its worst error and its predecessor on the best path found (``count > p``:
-    not reachable yet)."""
+def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
+    """Fewest retained points (shortest path over admissible spans), ties by the smaller worst error.
 
-    def __init__(self, p: int) -> None:
-        self.p = p
-        self.count = [1] + [p + 1] * (p - 1)
-        self.worst = [0.0] + [float("inf")] * (p - 1)
-        self.pred = [-1] * p
-
-    def copy(self) -> _Programme:
-        out = _Programme(self.p)
-        out.count, out.worst, out.pred = list(self.count), list(self.worst), list(self.pred)
-        return out
-
-    def step(self, k: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> None:
-        """Decide point ``k`` from the points before it (their state final), asking ``interp`` about spans ``(i, k)``.
-
-        The same result as relaxing ``best[k]`` over every ``i < k`` in increasing order with the
-        lexicographic key ``(count, worst)``: the predecessors are visited by increasing count, and
-        the first level with an admissible span decides ``best[k]``: the smallest ``(worst, i)`` of its
-        admissible spans (a strict comparison in increasing ``i`` keeps the first of equal keys).
-        """
-        count, worst, pred = self.count, self.worst, self.pred
-        known, ranks = np.asarray(count[:k]), np.asarray(worst[:k])
-        # Reachable levels (always on a line; N-D spans may leave a point unreachable), lowest first.
-        for c in np.unique(known[known <= self.p]).tolist():
+    Same result as relaxing ``best[k]`` over every ``i < k`` in increasing order with the
+    lexicographic key ``(count, worst)``: the predecessors are visited by increasing count, and
+    the first level with an admissible span decides ``best[k]``: the smallest ``(worst, i)`` of its
+    admissible spans (a strict comparison in increasing ``i`` keeps the first of equal keys).
+    """
+    count = [1] + [p + 1] * (p - 1)
+    worst = [0.0] + [float("inf")] * (p - 1)
+    pred = [-1] * p
+    if isinstance(interp, _Ahead):
+        interp.count = count  # what it computes ahead follows the counts found so far
+    for k in range(1, p):
+        levels: dict[int, list[int]] = {}
+        for i in range(k):
+            if count[i] <= p:  # reachable (always on a line; N-D spans may leave a point unreachable)
+                levels.setdefault(count[i], []).append(i)
+        for c in sorted(levels):
             # Within a level the winner is the smallest (max(worst[i], e), i).  Candidates are tried
             # in order of their worst[i], a few at a time; once one is admissible with key X, the
             # others are rejected as soon as an error exceeds X (they cannot win).
-            members = np.flatnonzero(known == c)
-            cands: list[int] = members[np.lexsort((members, ranks[members]))].tolist()
+            cands = sorted(levels[c], key=lambda i: (worst[i], i))
             # The previous point's predecessor is usually a good candidate: try it first, so that
             # the bound is tight early (the order only affects the cost, not the result).
-            if pred[k - 1] in cands:
+            if pred[k - 1] in levels[c]:
                 cands.remove(pred[k - 1])
                 cands.insert(0, pred[k - 1])
             best: tuple[float, int] | None = None
@@ -714,36 +702,15 @@ class _Programme:
                         best = key
             if best is not None:
                 count[k], worst[k], pred[k] = c + 1, best[0], best[1]
-                return
-
-    def keep(self, other: _Programme, start: int, end: int) -> None:
-        """Take the state of the points ``start`` to ``end - 1`` from ``other``."""
-        self.count[start:end] = other.count[start:end]
-        self.worst[start:end] = other.worst[start:end]
-        self.pred[start:end] = other.pred[start:end]
-
-    def path(self) -> list[int] | None:
-        """The retained points of the best path to the last point (``None``: not reachable)."""
-        if self.count[self.p - 1] > self.p:
-            return None
-        retained, k = [], self.p - 1
-        while k >= 0:
-            retained.append(k)
-            k = self.pred[k]
-        retained.reverse()
-        return retained
-
-
-def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
-    """Fewest retained points (shortest path over admissible spans), ties by the smaller worst error
-    (:meth:`_Programme.step` for each point in turn; on a cluster in stages, :meth:`_Ahead.search`)."""
-    prog = _Programme(p)
-    if isinstance(interp, _Ahead):
-        interp.search(prog, evaluated)
-    else:
-        for k in range(1, p):
-            prog.step(k, delta, interp, evaluated)
-    return prog.path()
+                break
+    if count[p - 1] > p:
+        return None
+    retained, k = [], p - 1
+    while k >= 0:
+        retained.append(k)
+        k = pred[k]
+    retained.reverse()
+    return retained
 
 
 # ------------------------------------------------------------------------------------- N-D grids
@@ -958,27 +925,16 @@ class _TensorSpans(_Spans):
         return _cumulative_answer(profile, bound)
 
 
-def _profiles_at(checker: _Spans, spans: Sequence[tuple[int, int]], bounds: Sequence[float],
-                 depth: int | None) -> list[Profile]:
-    """``checker.profiles`` of each span at its own bound (the spans of one bound in one call)."""
-    out: list[Profile] = [()] * len(spans)
-    for bound in dict.fromkeys(bounds):
-        at = [n for n, b in enumerate(bounds) if b == bound]
-        for n, pr in zip(at, checker.profiles([spans[n] for n in at], bound, depth), strict=True):
-            out[n] = pr
-    return out
-
-
-def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bounds: Sequence[float],
+def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bound: float,
                    depth: int | None) -> list[Profile]:
-    """One task of :class:`_Ahead`: the profiles of a part of the spans, each at its bound."""
-    return _profiles_at(checker, spans, bounds, depth)
+    """One task of :class:`_Ahead`: the profiles of a part of the spans."""
+    return checker.profiles(spans, bound, depth)
 
 
 def _tensor_profiles(interp: _Interpolant, grid: ParameterGrid, big: int, others: Sequence[Sequence[int]],
-                     spans: Sequence[tuple[int, int]], bounds: Sequence[float], depth: int | None) -> list[Profile]:
+                     spans: Sequence[tuple[int, int]], bound: float, depth: int | None) -> list[Profile]:
     """One task of :class:`_Ahead` on a tensor axis (the spans object built on the worker from shared parts)."""
-    return _profiles_at(_TensorSpans(interp, grid, big, others), spans, bounds, depth)
+    return _TensorSpans(interp, grid, big, others).profiles(spans, bound, depth)
 
 
 def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, int]]) -> list[float]:
@@ -991,41 +947,31 @@ def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, 
 #: counts of the programme are known before them).
 SPANS_PER_STAGE = 1 << 14
 STAGE_POINTS = 24
-#: Batches of points per span that the first map of a stage of the ``"optimal"`` search evaluates: the
-#: middle point (on a line all spans' at once; the bulk of the spans the search asks about are rejected by it).
+#: Batches of points per span that a stage of the ``"optimal"`` search evaluates: the middle point (on a line
+#: all spans' at once; the bulk of the spans the search asks about are rejected by it).
 OPTIMAL_DEPTH = 1
-#: Trial runs per point of a stage of the ``"optimal"`` search (each followed by a map of what it lacked)
-#: before the programme is run with the client checking what is still open.
-TRIALS_PER_POINT = 8
-#: Points a trial runs past its first guess (the later ones wait for the next trials: their guesses would
-#: rest on the guesses before them, and running them costs the client time).
-TRIAL_POINTS = 8
 
 
 class _Ahead:
     """A span checker whose work runs ahead of the sequential search, in stages of tasks on a cluster.
 
-    * ``"all-before"`` (:meth:`search`): the ``"optimal"`` dynamic programme asks, at each ``k``, about
-      spans ``(i, k)`` for most ``i < k``, nearly all of them rejected by their first points, at bounds
-      below ``delta`` once it has found one span.  A stage covers the next points ``k'`` (up to
-      :data:`SPANS_PER_STAGE` spans): a first map computes the first :data:`OPTIMAL_DEPTH` batches of
-      points of every ``(i, k')`` whose ``i`` is in the levels the programme is expected to visit.  Then
-      the programme is run over the stage on a copy of its state (a *trial*): a span whose profile does
-      not decide it at the bound asked is guessed admissible with the largest error its profile shows,
-      and a span without a profile rejected (:class:`_Trial`); what the trial lacked (whole profiles at
-      the bound asked, first points) is computed in one map, and the trial is run again.  The points a
-      trial decided before its first guess were decided as by the programme itself: their state is
-      kept, and the next trial starts after them.  So the client only decides; after
-      :data:`TRIALS_PER_POINT` trials per point it checks what is still open itself.
-    * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
-      ``i``, at ``delta``.  When a span is not computed yet, a stage computes ``(i, k)`` to
-      ``(i, k + w - 1)`` whole, ``w`` twice the longest span asked about so far (at least two per part).
+    When the search asks about a span not computed yet, a stage computes it together with those the
+    search will ask about next (``plan``):
 
-    Profiles are computed at ``delta``, the largest bound the search uses (whole ones of the trials at
-    the bound asked), and the checker's ``answer`` gives from a profile exactly what it computes at
-    any bound up to the one the profile was computed at, so the search decides as in process (it
-    computes some spans it does not ask about).  :meth:`pair` gives AGSSD's distances instead
-    (``task`` :func:`_pair_norms`).
+    * ``"all-before"``: the ``"optimal"`` dynamic programme asks, at each ``k``, about spans
+      ``(i, k)`` for most ``i < k``, nearly all of them rejected by their first points, at bounds
+      below ``delta`` once it has found one span.  A stage: every ``(i, k')``, ``i < k'``, for the
+      next ``k'`` up to :data:`SPANS_PER_STAGE` spans, each only to :data:`OPTIMAL_DEPTH` batches of
+      points; the spans these do not decide at the bound asked (the few that may win) are checked
+      here, as in process.
+    * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
+      ``i``, at ``delta``.  A stage: ``(i, k)`` to ``(i, k + w - 1)`` whole, ``w`` twice the longest
+      span asked about so far (at least two per part).
+
+    Profiles are computed at ``delta``, the largest bound the search uses, and the checker's
+    ``answer`` gives from them exactly what it computes at the bound asked, so the search decides as
+    in process (it computes some spans it does not ask about).  :meth:`pair` gives AGSSD's
+    distances instead (``task`` :func:`_pair_norms`).
 
     Parameters
     ----------
@@ -1034,13 +980,13 @@ class _Ahead:
     delta : float
         The criterion's bound.
     executor : Executor
-        Where the stages run (a map is dealt out to as many tasks as ``executor.parts`` gives parts).
+        Where the stages run (a stage is dealt out to as many tasks as ``executor.parts`` gives parts).
     p : int
         Number of indices on the axis.
     plan : {"all-before", "extend"}
     task : callable
         :func:`_span_profiles`, :func:`_tensor_profiles` or :func:`_pair_norms`, called with ``spans``
-        (a part), ``bounds`` (one per span) and ``depth`` (not for pairs) and ``shared``.
+        (a part), ``bound`` and ``depth`` (not for pairs) and ``shared``.
     shared : dict
         The task's other keyword arguments (the checker without its models, ...): sent to every
         worker once.
@@ -1051,108 +997,58 @@ class _Ahead:
         self.checker, self.delta, self.executor, self.p, self.plan = checker, float(delta), executor, p, plan
         self.task, self.shared = task, shared
         self.longest = 1
+        #: The dynamic programme's counts of retained points (its own list, set by :func:`_optimal`).
+        self.count: list[int] = []
         self.cache: dict[tuple[int, int], Any] = {}
 
-    def _stage(self, k: int, count: Sequence[int]) -> tuple[list[tuple[int, int]], int]:
-        """The spans of the first map of the stage from ``k`` and the end of the stage.
-
-        The programme asks at ``k'`` about the ``i`` whose count is below ``count[k']`` (up to the level
-        that has an admissible span).  Expect ``count[k'] = count[k - 1]`` (the points of a run of
-        equal counts are many, its ends few): the ``i < k`` of the levels below ``count[k - 1]``, and
-        every ``i`` of the stage before ``k'``.
-        """
-        known = np.asarray(count[:k])
-        near = np.flatnonzero(known <= max(int(known[-1]) - 1, 1))
-        keys: list[tuple[int, int]] = []
-        end = min(self.p, k + max(STAGE_POINTS, self.p // STAGE_POINTS))
-        for q in range(k, end):
-            keys += [(int(a), q) for a in near] + [(a, q) for a in range(k, q)]
-            if len(keys) >= SPANS_PER_STAGE:
-                return keys, q + 1
-        return keys, end
-
-    def _compute(self, first: Sequence[tuple[int, int]], whole: Mapping[tuple[int, int], float] | None = None) -> None:
-        """Profiles into the cache, in one map: of ``first`` to :data:`OPTIMAL_DEPTH` batches at ``delta``, of
-        ``whole`` whole, each at its bound (``{span: bound}``).
-
-        Each set is dealt out to the parts in turn (a stage's spans grow longer, and dearer: an
-        admissible span costs its length, from first to last, so consecutive slices would leave one task
-        with most of the work), and a task gets a part of each.
-        """
-        whole = whole or {}
-        rest = list(whole)
-        n = len(self.executor.parts(len(first) + len(rest)))
-        calls = [(list(spans[q::n]), depth) for q in range(n)
-                 for spans, depth in ((first, OPTIMAL_DEPTH), (rest, None)) if spans[q::n]]
-        bounds = [[self.delta if depth else whole[s] for s in spans] for spans, depth in calls]
-        res = self.executor.map(self.task, {"spans": [c[0] for c in calls], "bounds": bounds,
-                                            "depth": [c[1] for c in calls]}, stage="grid reduction", keep=False,
-                                **self.shared)
-        for (spans, _), at, got in zip(calls, bounds, res, strict=True):
-            self.cache.update(zip(spans, zip(got, at, strict=True), strict=True))
-
-    def _answer(self, span: tuple[int, int], bound: float) -> Answer:
-        """The answer at ``bound`` of the cached profile of ``span`` (``None`` without one computed at ``bound``
-        or above: a profile decides only up to the bound it was computed at)."""
-        pr, at = self.cache.get(span, ((), -1.0))
-        return self.checker.answer(pr, bound) if at >= bound else None
-
-    def search(self, prog: _Programme, evaluated: dict[tuple[int, int], float]) -> None:
-        """Run the ``"optimal"`` programme ``prog`` over every point, in stages (see the class documentation)."""
-        k = 1
-        while k < self.p:
-            keys, end = self._stage(k, prog.count)
-            self.cache = {}
-            self._compute(keys)
-            for _ in range(TRIALS_PER_POINT * (end - k)):
-                trial, guess = prog.copy(), _Trial(self)
-                scratch: dict[tuple[int, int], float] = {}
-                exact = end  # the points before it were decided without a guess: as the programme itself
-                for q in range(k, end):
-                    trial.step(q, self.delta, guess, scratch)
-                    if exact == end and guess.guesses:
-                        exact = q
-                    if q >= exact + TRIAL_POINTS:
-                        break
-                prog.keep(trial, k, exact)
-                evaluated.update((s, e) for s, e in scratch.items() if s[1] < exact)
-                k = exact
-                if k == end:
-                    break
-                self._compute(list(guess.first), guess.whole)
-            for q in range(k, end):
-                prog.step(q, self.delta, self, evaluated)
-            k = end
-
-    def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
-        """The profiles of the ``"extend"`` plan (and AGSSD's distances), a stage computed when one is missing."""
-        if any(s not in self.cache for s in asked):
-            i, k = asked[0]
+    def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+        i, k = asked[0]
+        if self.plan == "extend":
             self.longest = max(self.longest, k - i)
             w = max(2 * self.longest, 2 * len(self.executor.parts(self.p)))
             keys = [(i, q) for q in range(k, min(self.p, k + w))]
-            keys += [s for s in asked if s not in set(keys)]
+        else:
+            # The programme asks at k' about the i whose count is below count[k'] (up to the level
+            # that has an admissible span).  Expect count[k'] = count[k - 1] (the points of a run of
+            # equal counts are many, its ends few): the i < k of count[k - 1] are left out unless
+            # asked about now (then the run has ended at k).
+            if self.count and k > 0:
+                known = np.asarray(self.count[:k])
+                level = max(int(known[-1]) - 1, *(self.count[a] for a, _ in asked))
+                near = np.flatnonzero(known <= level)
+            else:
+                near = np.arange(k)
+            keys = []
+            for q in range(k, min(self.p, k + max(STAGE_POINTS, self.p // STAGE_POINTS))):
+                keys += [(int(a), q) for a in near] + [(a, q) for a in range(k, q)]
+                if len(keys) >= SPANS_PER_STAGE:
+                    break
+        return keys + [s for s in asked if s not in set(keys)]
+
+    def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
+        if any(s not in self.cache for s in asked):
+            keys = self._keys(asked)
+            # Spans dealt out to the parts in turn: a stage's spans grow longer (and dearer: an
+            # admissible span costs its length) from first to last, so consecutive slices would
+            # leave one task with most of the work.
             n = len(self.executor.parts(len(keys)))
-            groups = [keys[q::n] for q in range(n)]  # dealt out in turn, as in _compute
-            how: dict[str, list[Any]] = {} if self.task is _pair_norms else {
-                "bounds": [[self.delta] * len(g) for g in groups], "depth": [None] * n}
-            res = self.executor.map(self.task, {"spans": groups, **how}, stage="grid reduction", keep=False,
+            groups = [keys[q::n] for q in range(n)]
+            how = {} if self.task is _pair_norms else {
+                "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
+            res = self.executor.map(self.task, {"spans": groups}, stage="grid reduction", keep=False, **how,
                                     **self.shared)
-            self.cache = {s: (pr, self.delta) for group, got in zip(groups, res, strict=True)
+            self.cache = {s: pr for group, got in zip(groups, res, strict=True)
                           for s, pr in zip(group, got, strict=True)}
-        return [self.cache[s][0] for s in asked]
+        return [self.cache[s] for s in asked]
 
     def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        """:meth:`_Spans.admissible` of the checker at ``delta`` (at most the criterion's bound); what the
-        profiles do not decide (``"all-before"``: only once a stage's trials ran out) is checked here."""
+        """:meth:`_Spans.admissible` of the checker at ``delta`` (at most the criterion's bound)."""
         if delta > self.delta:
             raise ValueError(f"bound {delta} above the profiles' {self.delta}")
-        if self.plan == "extend":
-            self._get(spans)
         out: dict[tuple[int, int], tuple[bool, float]] = {}
         open_: list[tuple[int, int]] = []
-        for s in spans:
-            ans = self._answer(s, delta)
+        for s, pr in zip(spans, self._get(spans), strict=True):
+            ans = self.checker.answer(pr, delta)
             if ans is None:
                 open_.append(s)
             else:
@@ -1164,45 +1060,6 @@ class _Ahead:
     def pair(self, i: int, k: int) -> float:
         """AGSSD's distance ``||G^i - G^k||`` (with ``task`` :func:`_pair_norms`)."""
         return float(self._get([(i, k)])[0])
-
-
-class _Trial:
-    """The checker of a trial run of a stage (:meth:`_Ahead.search`): answers from the profiles computed so far,
-    guesses the rest and collects what the guesses lack: spans without a profile (:attr:`first`), and spans
-    to compute whole at the bound asked (:attr:`whole`).
-
-    A span that its profile does not decide is guessed admissible with the largest error the profile shows
-    (a lower bound of its worst), so the bounds that the programme then asks at for the same point are
-    guesses too, likely below the true ones: the spans they leave open wait for the next trial (a profile
-    computed at too low a bound would be computed again there).
-    """
-
-    def __init__(self, ahead: _Ahead) -> None:
-        self.ahead = ahead
-        self.first: dict[tuple[int, int], None] = {}
-        self.whole: dict[tuple[int, int], float] = {}
-        #: The points with a span guessed admissible, and the number of guesses.
-        self.guessed: set[int] = set()
-        self.guesses = 0
-
-    def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        out = {}
-        for s in spans:
-            if s not in self.ahead.cache:
-                self.first[s] = None
-                self.guesses += 1
-                out[s] = (False, float("inf"))
-                continue
-            ans = self.ahead._answer(s, delta)
-            if ans is None:
-                if delta >= self.ahead.delta or s[1] not in self.guessed:
-                    self.whole[s] = delta
-                self.guessed.add(s[1])
-                self.guesses += 1
-                # At bound 0 a profile answers with the largest error it shows (0 if none).
-                ans = (True, (self.ahead.checker.answer(self.ahead.cache[s][0], 0.0) or (False, 0.0))[1])
-            out[s] = ans
-        return out
 
 
 def _ahead(checker: _Interpolant | _LineFamily, delta: float, executor: Executor, p: int,

@@ -302,41 +302,13 @@ def _same_reduction(got: GridReduction, ref: GridReduction) -> None:
         assert all(a[key] == pytest.approx(b[key], rel=1e-12, abs=0) for key in b)
 
 
-@dataclass
-class SpanChecks:
-    """The spans the client's own checker (``_Spans.admissible``) was asked about, and of them those whose
-    first points (one batch) do not decide them at the bound asked: what it checks whole."""
-
-    asked: list[tuple[int, int]] = field(default_factory=list)
-    open: list[tuple[int, int]] = field(default_factory=list)
-
-
-def _span_checks(monkeypatch: pytest.MonkeyPatch) -> SpanChecks:
-    """Record the calls of ``_Spans.admissible`` in this process (the workers' processes are not patched)."""
-    from lpv_model_server import gridding
-
-    seen = SpanChecks()
-    checked = gridding._Spans.admissible
-
-    def admissible(self: Any, spans: list[tuple[int, int]], delta: float) -> Any:
-        seen.asked += spans
-        seen.open += [s for s, pr in zip(spans, self.profiles(spans, delta, 1), strict=True)
-                      if self.answer(pr, delta) is None]
-        return checked(self, spans, delta)
-
-    monkeypatch.setattr(gridding._Spans, "admissible", admissible)
-    return seen
-
-
 @pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
 @pytest.mark.parametrize("metric", ["h2", "hinf"])
 def test_grid_reduction_search_on_workers_equals_in_process(local_pair: tuple[Executor, list[tuple[str, int, int]]],
                                                             criterion: str, metric: str, smooth_set,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     # The search's span profiles (or AGSSD's distances) run as tasks, in stages small enough here that the
-    # optimal search needs several; the client's search must decide exactly as in process, and check no
-    # span itself: the optimal search's trial runs have the spans that the first points leave open
-    # checked whole on the workers (in process the search checks such spans whole, one decision at a time).
+    # optimal search needs several; the client's search must decide exactly as in process.
     from lpv_model_server import gridding
 
     monkeypatch.setattr(gridding, "SPANS_PER_STAGE", 60)
@@ -344,42 +316,41 @@ def test_grid_reduction_search_on_workers_equals_in_process(local_pair: tuple[Ex
     ms, _ = smooth_set(p=40, m=4, unstable_mode=True)
     aligned = _in_process(align_modes, ms, metric=metric)
     delta = {("h2", "agssd"): 2.0, ("hinf", "agssd"): 1.0}.get((metric, criterion), 0.1)  # 25, 31 or 6 points
-    here = _span_checks(monkeypatch)
     ref = _in_process(agssd, aligned, delta=delta, metric=metric, criterion=criterion)
-    in_process = SpanChecks(list(here.asked), list(here.open))
-    here.asked.clear()
     calls.clear()
     got = agssd(aligned, delta=delta, metric=metric, criterion=criterion, executor=ex)
     _same_reduction(got, ref)
-    assert here.asked == []
     assert 2 < len(ref.retained) < len(ms) - 5 and ref.evaluated  # a search that had something to decide
-    if criterion == "optimal":
-        assert len(in_process.open) > 10  # spans that the first points leave open, checked whole in process
     stages = [total for stage, done, total in calls if stage == "grid reduction" and done == total]
     assert len(stages) >= (3 if criterion == "optimal" else 2)  # several stages of tasks, not one
 
 
 @pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
 def test_nd_grid_reduction_search_on_workers_equals_in_process(
-        local_pair: tuple[Executor, list[tuple[str, int, int]]], criterion: str,
-        monkeypatch: pytest.MonkeyPatch) -> None:
+        local_pair: tuple[Executor, list[tuple[str, int, int]]], criterion: str) -> None:
     # 2-D: the per-line criteria on both axes, the refinement's cells, the optimal tensor search's spans.
     ms = modal_set({"mach": np.linspace(0.5, 0.9, 9).tolist(), "alt": [0.0, 2e3, 4e3, 6e3, 8e3]})
     ex, calls = local_pair
     aligned = _in_process(align_modes, ms, metric="h2")
     delta = 4.0 if criterion == "agssd" else 0.02  # a neighbour distance, an interpolation error
-    here = _span_checks(monkeypatch)
     ref = _in_process(agssd, aligned, delta=delta, criterion=criterion)
-    opened = len(here.open)
-    here.asked.clear()
     calls.clear()
     got = agssd(aligned, delta=delta, criterion=criterion, executor=ex)
     _same_reduction(got, ref)
-    assert here.asked == []  # every span checked on the workers, the client only decides
-    if criterion == "optimal":
-        assert opened > 10  # in process: spans the first points leave open, checked whole one decision at a time
     assert any(len(r) < n for r, n in zip(ref.retained_axes, ms.grid.shape, strict=True)) and ref.dropped_errors
     assert any(stage == "grid reduction" for stage, _, _ in calls)
+
+
+def test_results_the_client_only_reads_are_not_kept(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
+    # A result stays on its worker (and the client keeps a reference to it) for later tasks that take it as an
+    # argument; with keep=False (the grid-reduction search's profiles, read only here) it is released.
+    ex, _ = local_pair
+    assert isinstance(ex, DaskExecutor)
+    before = len(ex._refs)
+    kept = ex.map(np.ones, {"shape": [3, 4]}, stage="kept")
+    assert len(ex._refs) == before + 2 and all(id(a) in ex._refs for a in kept)
+    read = ex.map(np.ones, {"shape": [5, 6]}, stage="read", keep=False)
+    assert [a.size for a in read] == [5, 6] and len(ex._refs) == before + 2
 
 
 def test_worker_joining_with_other_versions_during_a_build_is_named(tmp_path: Path) -> None:
