@@ -70,8 +70,8 @@ PROJECT = (8, 32, 128)
 
 
 class Timed:
-    """An executor that records each ``map``: its task kind, units (calls; spans of the search), tasks, wall time,
-    and CPU seconds (of this process in process; of all the workers on a cluster)."""
+    """An executor that records each ``map`` (and ``read``): its task kind, units (calls; spans of the search),
+    tasks, wall time, and CPU seconds (of this process in process; of all the workers on a cluster)."""
 
     def __init__(self, inner: Executor) -> None:
         self.inner = inner
@@ -88,10 +88,18 @@ class Timed:
 
     def map(self, fn: Callable[..., Any], over: Mapping[str, Sequence[Any]], *, stage: str,
             **constants: Any) -> list[Any]:
+        return self._timed(self.inner.map, fn, over, stage, constants)
+
+    def read(self, fn: Callable[..., Any], over: Mapping[str, Sequence[Any]], *, stage: str,
+             **constants: Any) -> list[Any]:
+        return self._timed(self.inner.read, fn, over, stage, constants)
+
+    def _timed(self, run: Callable[..., list[Any]], fn: Callable[..., Any], over: Mapping[str, Sequence[Any]],
+               stage: str, constants: Mapping[str, Any]) -> list[Any]:
         before = getattr(self.inner, "submitted", 0)
         c0, own0 = self.cpu(), _cpu_seconds()
         t0 = time.perf_counter()
-        out = self.inner.map(fn, over, stage=stage, **constants)
+        out = run(fn, over, stage=stage, **constants)
         wall, own = time.perf_counter() - t0, _cpu_seconds() - own0
         units = sum(len(part) for part in over["spans"]) if "spans" in over else len(out)
         tasks = getattr(self.inner, "submitted", 0) - before  # 0 in process: calls, no tasks

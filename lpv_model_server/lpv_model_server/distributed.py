@@ -120,7 +120,7 @@ class Executor:
         """How to cut ``total`` vectorised evaluations into calls of :meth:`map`: here one call for all."""
         return [slice(0, total)] if total else []
 
-    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str, keep: bool = True,
+    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
             **constants: Any) -> list[R]:
         """``[fn(**{name: seq[i] for name, seq in over.items()}, **constants) for i in range(len)]``.
 
@@ -133,9 +133,6 @@ class Executor:
             objects (each is then shared on its own).
         stage : str, keyword-only
             Name of the work, for the progress bar.
-        keep : bool, keyword-only
-            On a cluster: whether the results stay on the workers, for later tasks that get them as
-            arguments (``False``: results that only the client reads, released once it has them).
         **constants
             Keyword arguments of every call.
 
@@ -151,6 +148,12 @@ class Executor:
             out.append(fn(**{name: over[name][n] for name in names}, **constants))
             self.progress(stage, n + 1, total)
         return out
+
+    def read(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
+             **constants: Any) -> list[R]:
+        """:meth:`map` of results that only the client reads (on a cluster they are not kept on the workers
+        for later tasks, and released once the client has them)."""
+        return self.map(fn, over, stage=stage, **constants)
 
 
 def _length(over: Mapping[str, Sequence[Any]]) -> int:
@@ -348,8 +351,17 @@ class DaskExecutor(Executor):
         bounds = [total * q // n for q in range(n + 1)] if n else []
         return [slice(lo, hi) for lo, hi in itertools.pairwise(bounds)]
 
-    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str, keep: bool = True,
+    def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
             **constants: Any) -> list[R]:
+        return self._map(fn, over, stage, constants, keep=True)
+
+    def read(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
+             **constants: Any) -> list[R]:
+        return self._map(fn, over, stage, constants, keep=False)
+
+    def _map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], stage: str,
+             constants: Mapping[str, Any], *, keep: bool) -> list[R]:
+        """:meth:`map` (``keep``: each result is referred to by later tasks that take it) or :meth:`read`."""
         from distributed import KilledWorker, as_completed
 
         names = list(over)

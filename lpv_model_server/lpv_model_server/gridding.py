@@ -1035,8 +1035,7 @@ class _Ahead:
             groups = [keys[q::n] for q in range(n)]
             how = {} if self.task is _pair_norms else {
                 "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
-            res = self.executor.map(self.task, {"spans": groups}, stage="grid reduction", keep=False, **how,
-                                    **self.shared)
+            res = self.executor.read(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
             self.cache = {s: pr for group, got in zip(groups, res, strict=True)
                           for s, pr in zip(group, got, strict=True)}
         return [self.cache[s] for s in asked]

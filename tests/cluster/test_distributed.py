@@ -343,13 +343,13 @@ def test_nd_grid_reduction_search_on_workers_equals_in_process(
 
 def test_results_the_client_only_reads_are_not_kept(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
     # A result stays on its worker (and the client keeps a reference to it) for later tasks that take it as an
-    # argument; with keep=False (the grid-reduction search's profiles, read only here) it is released.
+    # argument; one of read() (the grid-reduction search's profiles, read only here) is released.
     ex, _ = local_pair
     assert isinstance(ex, DaskExecutor)
     before = len(ex._refs)
     kept = ex.map(np.ones, {"shape": [3, 4]}, stage="kept")
     assert len(ex._refs) == before + 2 and all(id(a) in ex._refs for a in kept)
-    read = ex.map(np.ones, {"shape": [5, 6]}, stage="read", keep=False)
+    read = ex.read(np.ones, {"shape": [5, 6]}, stage="read")
     assert [a.size for a in read] == [5, 6] and len(ex._refs) == before + 2
 
 
