@@ -10,7 +10,8 @@ them to every grid point go through an :class:`Executor`:
   a few tasks per worker, each a batch of consecutive calls.  Every argument object is scattered
   to the cluster once per build and tasks get references to it; a result object stays on the
   worker that computed it and is passed by reference to the tasks that use it later (the client
-  gets a copy too: the sequential steps of the build run here).  Models loaded from a model-set
+  gets a copy too: the sequential steps of the build run here), unless only the client reads it
+  (:meth:`Executor.read`).  Models loaded from a model-set
   file that every worker reads too are not scattered: the tasks name the file, its hash and the
   point (:meth:`DaskExecutor.read_models`; a task on a worker that cannot read the file is sent
   again with its models).  The client scatters to and gathers from the workers directly when it
