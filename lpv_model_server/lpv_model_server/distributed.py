@@ -10,7 +10,8 @@ them to every grid point go through an :class:`Executor`:
   a few tasks per worker, each a batch of consecutive calls.  Every argument object is scattered
   to the cluster once per build and tasks get references to it; a result object stays on the
   worker that computed it and is passed by reference to the tasks that use it later (the client
-  gets a copy too: the sequential steps of the build run here).  Models loaded from a model-set
+  gets a copy too: the sequential steps of the build run here), unless only the client reads it
+  (:meth:`Executor.read`).  Models loaded from a model-set
   file that every worker reads too are not scattered: the tasks name the file, its hash and the
   point (:meth:`DaskExecutor.read_models`; a task on a worker that cannot read the file is sent
   again with its models).  The client scatters to and gathers from the workers directly when it
@@ -148,6 +149,12 @@ class Executor:
             out.append(fn(**{name: over[name][n] for name in names}, **constants))
             self.progress(stage, n + 1, total)
         return out
+
+    def read(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
+             **constants: Any) -> list[R]:
+        """:meth:`map` of results that only the client reads (on a cluster they are not kept on the workers
+        for later tasks, and released once the client has them)."""
+        return self.map(fn, over, stage=stage, **constants)
 
 
 def _length(over: Mapping[str, Sequence[Any]]) -> int:
@@ -347,6 +354,15 @@ class DaskExecutor(Executor):
 
     def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
             **constants: Any) -> list[R]:
+        return self._map(fn, over, stage, constants, keep=True)
+
+    def read(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
+             **constants: Any) -> list[R]:
+        return self._map(fn, over, stage, constants, keep=False)
+
+    def _map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], stage: str,
+             constants: Mapping[str, Any], *, keep: bool) -> list[R]:
+        """:meth:`map` (``keep``: each result is referred to by later tasks that take it) or :meth:`read`."""
         from distributed import KilledWorker, as_completed
 
         names = list(over)
@@ -379,7 +395,7 @@ class DaskExecutor(Executor):
             if fut.status == "finished":
                 for pos, (n, v) in enumerate(zip(batches[b], value, strict=True)):
                     results[n] = v
-                    if self._is_shared(v):
+                    if keep and self._is_shared(v):
                         self._refs[id(v)] = (v, fut, pos)
                 done += 1
                 self.progress(stage, done, len(batches))

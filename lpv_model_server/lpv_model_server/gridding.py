@@ -262,7 +262,9 @@ def _screened_answer(profile: Profile, bound: float) -> Answer:
     d2 = float(bound) ** 2
     for r, test in enumerate(tests):
         if test > d2:
-            return False, float(np.sqrt(max(float(np.max(values[:r + 1])), 0.0)))
+            # (the first batch alone without NumPy: a search reads hundreds of thousands of such answers)
+            shown = values[0] if r == 0 else float(np.max(values[:r + 1]))
+            return False, math.sqrt(max(shown, 0.0))
     return None if worst is None else (not worst > bound, worst)
 
 
@@ -1033,7 +1035,7 @@ class _Ahead:
             groups = [keys[q::n] for q in range(n)]
             how = {} if self.task is _pair_norms else {
                 "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
-            res = self.executor.map(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
+            res = self.executor.read(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
             self.cache = {s: pr for group, got in zip(groups, res, strict=True)
                           for s, pr in zip(group, got, strict=True)}
         return [self.cache[s] for s in asked]
