@@ -205,6 +205,26 @@ def test_a_stalled_node_serves_a_short_backlog_in_turn_and_a_flood_by_its_newest
         assert_is_interpolation(msg, grid.evaluate(msg.mach))
 
 
+def test_heartbeats_go_on_under_a_stream_and_silence_is_still_noticed(launch) -> None:
+    # Under a stream faster than the 20 Hz tick the tick never fires (each input restarts it), so the 1 Hz
+    # heartbeat comes from the inputs: a stream of 50 Hz for 2.5 s must still give periodic heartbeats that
+    # count the inputs, and once it stops the tick runs again and reports the input stale (timeout 0.5 s).
+    client = launch("deadband:=0.0", "staleness_timeout:=0.5")
+    client.send(0.6)
+    k = len(client.diagnostics)
+    t0 = time.monotonic()
+    for i in range(125):  # paced by spinning the client until each send time (no sleep)
+        client.wait_for(lambda i=i: time.monotonic() >= t0 + 0.02 * i, "the next send time")
+        client.publish(0.61 + 1e-4 * i)
+    during = [diagnostic_values(d) for d in client.diagnostics[k:]]
+    beats = [kv for kv in during if kv["trigger"] == "periodic"]
+    assert beats and all(kv["input_stale"] == "false" for kv in beats)
+    assert int(beats[-1]["inputs_received"]) > int(beats[0]["inputs_received"]) or len(beats) == 1
+    n = len(client.diagnostics)
+    client.wait_for(lambda: any(diagnostic_values(d)["input_stale"] == "true" and diagnostic_values(d)["trigger"]
+                                == "event" for d in client.diagnostics[n:]), "the stale event after the stream")
+
+
 def test_clamp_and_hold_statuses_and_live_parameter_changes(launch, grid: LpvGrid) -> None:
     client = launch("deadband:=0.0")
     lo, hi = grid.envelope
