@@ -216,8 +216,9 @@ def test_heartbeats_go_on_under_a_stream_and_silence_is_still_noticed(launch) ->
     for i in range(125):  # paced by spinning the client until each send time (no sleep)
         client.wait_for(lambda i=i: time.monotonic() >= t0 + 0.02 * i, "the next send time")
         client.publish(0.61 + 1e-4 * i)
+    # (a heartbeat from before the stream may reach the client after the first model: counted by its inputs)
     during = [diagnostic_values(d) for d in client.diagnostics[k:]]
-    beats = [kv for kv in during if kv["trigger"] == "periodic"]
+    beats = [kv for kv in during if kv["trigger"] == "periodic" and int(kv["inputs_received"]) > 1]
     assert beats and all(kv["input_stale"] == "false" for kv in beats)
     assert int(beats[-1]["inputs_received"]) > int(beats[0]["inputs_received"]) or len(beats) == 1
     n = len(client.diagnostics)
