@@ -447,8 +447,7 @@ def health(served: ServedModel | None, modes: list[ModeSummary] | None, *, stale
     The same split by concern: ``input_level`` / ``input_message`` (everything but the modes) and
     ``model_level`` / ``model_message`` (the unstable modes).
     """
-    condition = "none" if served is None else served.condition
-    unstable = tuple(m.name for m in modes if m.unstable) if modes else ()
+    condition, stale, stuck, unstable = health_key(served, modes, stale=stale, stuck=stuck)
     found: list[tuple[int, str]] = []
     if served is None:
         found.append((1, "no Mach input received yet"))

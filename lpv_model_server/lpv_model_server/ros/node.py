@@ -28,7 +28,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -81,6 +81,7 @@ _CHOICES = {"publish_policy": ("on_change", "rate"), "out_of_envelope": ("clamp"
             "excitation": ("gust", "impulse", "step"), "spin_mode": ("wait", "busy")}
 _TOPIC_PARAMETERS = ("mach_topic", "input_topic")
 _NS = 1_000_000_000
+_T = TypeVar("_T")
 _STATUS_NAMES = ("OK", "CLAMPED", "HELD")
 #: Most inputs taken from the reader's queue in one callback (a flood never starves the executor).
 _DRAIN_LIMIT = 10_000
@@ -560,11 +561,12 @@ class ModelServerNode(LifecycleNode):
         """The samples waiting in a subscription's reader, oldest first (input batching; none without)."""
         return [msg for msg, _ in self._waiting(sub)] if self.batching else []
 
-    def _in_turn(self, n: int) -> bool:
-        """Whether ``n`` inputs taken at once (the one in hand and those waiting behind it) are served one by
-        one: without batching, or when no more than ``input_batch_over`` were waiting (a short stall of
-        the machine, which the node then catches up on); otherwise only the newest is served (a flood)."""
-        return not self.batching or n - 1 <= self.batch_over
+    def _batches(self, taken: list[_T]) -> list[list[_T]]:
+        """The inputs taken at once (the one in hand and those waiting behind it, oldest first) in the
+        batches they are served in: one by one without batching, or when no more than
+        ``input_batch_over`` were waiting (a short stall of the machine, which the node then catches up
+        on); otherwise all in one, of which only the newest is served (a flood)."""
+        return [[x] for x in taken] if not self.batching or len(taken) - 1 <= self.batch_over else [taken]
 
     def _axis_callback(self, axis: str) -> Any:
         """The raw callback of ``axis``' Float64 topic.
@@ -583,8 +585,7 @@ class ModelServerNode(LifecycleNode):
                     return
                 values = [self._mach_of(data)] + [self._mach_of(d) for d in self._drain(self.axis_subs[axis])]
                 now_ns = self.get_clock().now().nanoseconds
-                updates = [{axis: v} for v in values]
-                for batch in [[u] for u in updates] if self._in_turn(len(updates)) else [updates]:
+                for batch in self._batches([{axis: v} for v in values]):
                     self._take(batch, now_ns, now_ns)
 
             return on_value
@@ -598,7 +599,7 @@ class ModelServerNode(LifecycleNode):
             samples.sort(key=lambda sample: sample[0])  # stable: ties keep this sample first
             updates = [{name: self._mach_of(d)} for _, name, d in samples]
             now_ns = self.get_clock().now().nanoseconds
-            for batch in [[u] for u in updates] if self._in_turn(len(updates)) else [updates]:
+            for batch in self._batches(updates):
                 self._take(batch, now_ns, now_ns)
 
         return on_sample
@@ -627,11 +628,8 @@ class ModelServerNode(LifecycleNode):
                 self.last_error = (f"input names {names} (with {len(vals)} values) do not match the grid's axes "
                                    f"{list(axes)}")
         stamps = [m.header.stamp.sec * _NS + m.header.stamp.nanosec for m in batch]
-        if self._in_turn(len(points)):
-            for point, stamp_ns in zip(points, stamps, strict=True):
-                self._take([point], stamp_ns)
-        else:
-            self._take(points, stamps[-1])
+        for served in self._batches(list(zip(points, stamps, strict=True))):
+            self._take([point for point, _ in served], served[-1][1])  # stamped by its newest input
 
     def _take(self, updates: list[dict[str, float]], stamp_ns: int, now_ns: int | None = None) -> None:
         """Monitor every value of a batch (axis -> value per input), serve the newest point (every
