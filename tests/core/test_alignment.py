@@ -410,3 +410,42 @@ def test_one_mode_has_no_rival(smooth_set) -> None:
     assert res.n_modes == 1
     np.testing.assert_array_equal(res.permutations, [[0], [0], [0]])
     assert np.all(np.isinf(res.margins)) and not np.any(res.ambiguous) and np.all(res.costs[1:] > 0)
+
+
+def test_with_mode_names_follows_the_permutations_and_the_grid(smooth_set) -> None:
+    # Modal models given as a sequence and scrambled, so that the aligned order differs from each point's own order;
+    # the expected names are read off the known scrambling, not from the alignment's permutations.
+    import dataclasses
+
+    from lpv_model_server.alignment import with_mode_names
+
+    ms, eigs = smooth_set(p=5, m=4, crossing=False)
+    modal = modal_form_set(ms)
+    rng = np.random.default_rng(7)
+    orders = [np.arange(4)] + [rng.permutation(4) for _ in range(4)]
+    scrambled = [modal[0]] + [permute_modes(mm, o.tolist()) for mm, o in zip(modal[1:], orders[1:], strict=True)]
+    res = align_modes(scrambled)
+    assert res.naming is None
+    # Mode identity k is at position argsort(order)[k] of point i's scrambled order; named "bending k" there.
+    own = [[""] * 4 for _ in range(5)]
+    for i, o in enumerate(orders):
+        for pos, k in enumerate(o):
+            own[i][pos] = f"bending {int(k) + 1}"
+    named = with_mode_names(res, own).naming
+    assert named.given and named.checked and named.changes == ()
+    assert named.names == tuple(f"bending {k + 1}" for k in range(4))  # point 0 is in frequency order
+    # Without names: "mode k (w rad/s)", w = |lambda| of the aligned mode at point 0 (three digits).
+    fallback = with_mode_names(res).naming
+    assert not fallback.given and fallback.names == tuple(f"mode {k + 1} ({abs(eigs[0, k]):.3g} rad/s)"
+                                                          for k in range(4))
+    # A character change at point 3 (the identity-2 mode called a torsion there) is found at that point.
+    own[3][int(np.flatnonzero(orders[3] == 2)[0])] = "torsion 1"
+    changes = with_mode_names(res, own).naming.changes
+    assert [(c["mode"], c["points"], c["names"]) for c in changes] == [(2, [3], ["torsion 1"])]
+    # A result without a grid (AlignmentResult's default, e.g. one made by hand) describes the points by their flat
+    # number on a "point" axis; one with a grid, by its axes.
+    own[4][0] = own[4][1]
+    with pytest.raises(InvalidValueError, match=r"^grid point 4 \(point 4\): mode names must be"):
+        with_mode_names(dataclasses.replace(res, grid=None), own)
+    with pytest.raises(InvalidValueError, match=r"^grid point 4 \(mach 0\.88\): mode names must be"):
+        with_mode_names(align_modes(ms), own)
