@@ -271,3 +271,48 @@ def test_an_inconsistent_face_is_described_exactly() -> None:
     assert (2, 4) not in _tree_edges(res.parents)
     assert res.inconsistent_faces == ({"axes": ["mach", "altitude"], "cell": [1, 0], "points": [2, 4, 5, 3],
                                        "modes": [0, 1]},)
+
+
+def _pair_loop_set(r: float) -> tuple[ModelSet, list[tuple[np.ndarray, np.ndarray]]]:
+    """A 2 x 2 set of one complex pair whose input shape ``beta = (1, r e^{j phi})`` steps by a quarter turn of
+    ``phi`` from corner to corner round the cell, with output shape ``gamma = conj(beta)`` (equal norms at every
+    point, so the modal form's balancing scales every point alike).  Random dense basis at every point.
+    Returns the set and each point's ``(beta, gamma)``."""
+    rng = np.random.default_rng(5)
+    grid = ParameterGrid({"x": [0.0, 1.0], "y": [0.0, 1.0]})
+    quarter = {(0, 0): 0, (1, 0): 1, (1, 1): 2, (0, 1): 3}
+    models, shapes = [], []
+    for px, py in grid.points:
+        beta = np.array([1.0, r * np.exp(0.5j * np.pi * quarter[(int(px), int(py))])])
+        gamma = np.conj(beta)
+        # rows [2 Re beta; -2 Im beta] and columns [Re gamma, Im gamma] of the block [[s, w], [-w, s]]
+        b = np.vstack([2.0 * beta.real, -2.0 * beta.imag])
+        c = np.column_stack([gamma.real, gamma.imag])
+        t = np.eye(2) + 0.3 * rng.normal(size=(2, 2))
+        ti = np.linalg.inv(t)
+        models.append(StateSpaceModel(t @ np.array([[-0.5, 8.0], [-8.0, -0.5]]) @ ti, t @ b, c @ ti))
+        shapes.append((beta, gamma))
+    return ModelSet.on_grid(grid, models), shapes
+
+
+@pytest.mark.parametrize("r", [0.6, 0.7])
+def test_a_complex_pair_twists_a_face_when_its_loop_phase_exceeds_a_quarter_turn(r: float) -> None:
+    # Closed form, from the shapes as built (not from the modal form): the best factor of an edge (i, j) is
+    # conj(z)/|z|, z = 4 beta_i^H beta_j + conj(gamma_i^H gamma_j); their product round the cell does not depend
+    # on the points' bases.  Each edge turns by atan(r^2) here, every neighbour overlap has a positive real part:
+    # 4 atan(0.36) = 79.6 degrees (not twisted) at r = 0.6 and 4 atan(0.49) = 104.2 degrees (twisted) at r = 0.7,
+    # either side of the quarter turn.  A sign rule (a real mode's) sees no turn on any edge.
+    ms, shapes = _pair_loop_set(r)
+    (_axes, corners), = ms.grid.faces()
+    turn = 1.0 + 0.0j
+    for a, b in zip(corners, (*corners[1:], corners[0]), strict=True):
+        (ba, ga), (bb, gb) = shapes[a], shapes[b]
+        z = 4.0 * np.vdot(ba, bb) + np.conj(np.vdot(ga, gb))
+        assert z.real > 0
+        turn *= np.conj(z) / abs(z)
+    twisted = abs(np.angle(turn)) > np.pi / 2
+    assert twisted == (r > 0.65)
+    al = align_modes(ms)
+    assert al.inconsistent_faces == ()
+    want = [{"axes": ["x", "y"], "cell": [0, 0], "points": list(corners), "modes": [0]}] if twisted else []
+    assert list(al.twisted_faces) == want
