@@ -13,7 +13,9 @@ The staging directory's ``pyproject.toml`` is the project's with ``[tool.mutmut]
 ``only_mutate`` and ``pytest_add_cli_args_test_selection`` set to the module and its tests; mutmut
 keeps, per mutant, only the tests of that selection that reach the mutated function.  Results are
 kept in the staging directory: a run tests only the mutants not yet tested, so an interrupted run
-resumes; ``--retest-survivors`` tests the survivors again (after adding tests), and
+resumes; each run (and ``--report``) also keeps the verdicts in ``scripts/mutation_results/<selection>.json``
+(committed), from which a new machine's staging directory starts (functions changed since are tested again,
+every survivor is tried again); ``--retest-survivors`` tests the survivors again (after adding tests), and
 ``--survivors-of REV`` tests, with the working tree's tests, only the mutants that survived the suite
 of REV (a suite that gains tests kills a superset), reporting the scores of both suites.  The
 NumPy Hinf code is the one mutated, so the tests run with ``LPV_MODEL_SERVER_JIT=0`` (the compiled
@@ -44,6 +46,9 @@ from io import BytesIO
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+#: The kept results of each selection (``<selection>.json``, in git): a new machine's staging directory starts
+#: from them (:func:`restore_results`), so that a run resumes across machines instead of starting again.
+STORE = ROOT / "scripts" / "mutation_results"
 #: Each core module and the narrowest test selection that covers it (pytest arguments: paths relative
 #: to the root, and options such as "-k"):
 #: the files whose tests call the module directly, so that a surviving mutant costs seconds, not the
@@ -196,8 +201,50 @@ def _link(path: Path, target: Path) -> None:
 
 def results(work: Path) -> dict[str, dict[str, int | None]]:
     """``selection -> {mutant name -> exit code}`` from the result file of the selection's staging ``work``."""
-    meta = work / "mutants" / "lpv_model_server" / f"{module_of(work.name)}.py.meta"
+    meta = _meta_path(work)
     return {work.name: _read_meta(meta)} if meta.is_file() else {}
+
+
+def _meta_path(work: Path) -> Path:
+    return work / "mutants" / "lpv_model_server" / f"{module_of(work.name)}.py.meta"
+
+
+def save_results(work: Path, store: Path = STORE) -> Path | None:
+    """Keep the verdicts of the staging ``work``'s selection in ``store/<selection>.json`` (in git): per
+    mutant its exit code (untested ones left out) and per function mutmut's hash of its code, by which mutmut
+    tells the functions changed since (their mutants are tested again)."""
+    meta = _meta_path(work)
+    if not meta.is_file():
+        return None
+    data = json.loads(meta.read_text())
+    prefix = f"lpv_model_server.{module_of(work.name)}."
+    kept = {"selection": work.name, "functions": dict(sorted(data["hash_by_function_name"].items())),
+            "exit_codes": {k.removeprefix(prefix): c for k, c in sorted(data["exit_code_by_key"].items())
+                           if c is not None}}
+    store.mkdir(exist_ok=True)
+    target = store / f"{work.name}.json"
+    tmp = target.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(kept, indent=0, ensure_ascii=False) + "\n")
+    tmp.replace(target)
+    return target
+
+
+def restore_results(work: Path, store: Path = STORE) -> bool:
+    """Start the staging ``work`` (without results yet) from the kept verdicts of its selection, if any.
+
+    mutmut then keeps the verdicts of the functions whose hash is unchanged and tests the others' mutants;
+    every survivor is tried again (a new staging directory has no test map: :func:`_refresh_stats`).  A kept
+    kill is not re-checked: it stands as long as the tests that made it do."""
+    meta, kept_file = _meta_path(work), store / f"{work.name}.json"
+    if meta.exists() or not kept_file.is_file():
+        return False
+    kept = json.loads(kept_file.read_text())
+    prefix = f"lpv_model_server.{module_of(work.name)}."
+    meta.parent.mkdir(parents=True, exist_ok=True)
+    meta.write_text(json.dumps({"exit_code_by_key": {prefix + k: c for k, c in kept["exit_codes"].items()},
+                                "hash_by_function_name": kept["functions"], "type_check_error_by_key": {},
+                                "durations_by_key": {}, "estimated_durations_by_key": {}}))
+    return True
 
 
 def _read_meta(path: Path) -> dict[str, int | None]:
@@ -257,6 +304,8 @@ def run(work: Path, *, jobs: int, retest: bool, only: Path | None, lines: bool) 
     its survivors); with ``only``, on the survivors of that staging directory's run instead.  With
     ``lines``, each mutant runs only the tests that execute the statement it changes."""
     module = work.name
+    if work.parent.name == ".mutation" and restore_results(work):
+        print(f"[mutation] {module}: started from the kept results ({STORE.name}/{module}.json)", file=sys.stderr)
     res = results(work).get(module, {})
     digest = _digest(work)
     env = dict(os.environ, LPV_MODEL_SERVER_JIT="0",
@@ -295,6 +344,8 @@ def run(work: Path, *, jobs: int, retest: bool, only: Path | None, lines: bool) 
                            *names], cwd=work, env=env).returncode
     print(f"[mutation] {module}: mutmut exit code {code}, {len(names) or 'all'} mutants, "
           f"wall time {time.monotonic() - start:.0f} s", file=sys.stderr)
+    if work.parent.name == ".mutation":
+        save_results(work)
 
 
 def main(argv: list[str]) -> int:
@@ -325,6 +376,8 @@ def main(argv: list[str]) -> int:
             run(work, jobs=args.jobs, retest=args.retest_survivors, only=only, lines=not args.all_tests)
         if only is None:
             res.update(results(work))
+            if args.base is None:
+                save_results(work)
         else:
             before.update(results(only))
             res.update(combined(only, work))
