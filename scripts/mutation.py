@@ -30,6 +30,7 @@ module's survivors again in another configuration (``norms-compiled``: the compi
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import hashlib
 import json
 import os
@@ -211,6 +212,37 @@ def _read_meta(path: Path) -> dict[str, int | None]:
     raise RuntimeError(f"{path}: not a complete mutmut result file")
 
 
+#: The list of surviving mutants and their reasons; a selection's survivors are machine-readable there when it has
+#: a fenced block ```` ```mutants SELECTION ```` of lines ``KIND: NAME ...`` (mutmut's names without the module
+#: prefix, or fnmatch patterns; ``#`` starts a comment).  Equivalent and unreachable ones leave the denominator
+#: of the non-equivalent score; those within the tolerance and the open ones stay survivors.
+CLASSIFIED = ROOT / "scripts" / "mutation_equivalent.md"
+KINDS = ("equivalent", "unreachable", "tolerance", "open")
+
+
+def classified(selection: str) -> list[tuple[str, str]] | None:
+    """``(kind, pattern)`` of the selection's block in :data:`CLASSIFIED`, or ``None`` without one."""
+    block = re.search(rf"^```mutants {re.escape(selection)}\n(.*?)^```", CLASSIFIED.read_text(),
+                      re.MULTILINE | re.DOTALL)
+    if block is None:
+        return None
+    out = []
+    for line in block.group(1).splitlines():
+        kind, _, names = line.split("#", 1)[0].partition(":")
+        if kind.strip() not in KINDS:
+            if kind.strip():
+                raise ValueError(f"{CLASSIFIED.name}: unknown kind {kind.strip()!r} in the block of {selection}")
+            continue
+        out += [(kind.strip(), name) for name in names.split()]
+    return out
+
+
+def kind_of(name: str, patterns: list[tuple[str, str]]) -> str | None:
+    """The kind of the first pattern matching the mutant ``name`` (``module.mutant``), or ``None``."""
+    short = name.rpartition(".")[2]
+    return next((kind for kind, pat in patterns if fnmatch.fnmatchcase(short, pat)), None)
+
+
 def survived(code: int | None) -> bool:
     """Whether a mutant survived its tests (or no test reached it)."""
     return code == 0 or code in NO_TESTS
@@ -232,9 +264,11 @@ def report(label: str, res: dict[str, dict[str, int | None]], modules: list[str]
         return
     if survivors:
         for module in modules:
+            patterns = classified(module)
             for name, code in sorted(res.get(module, {}).items()):
                 if survived(code):
-                    print(name, "survived" if code == 0 else "no test reaches it")
+                    print(name, "survived" if code == 0 else "no test reaches it",
+                          *([] if patterns is None else [kind_of(name, patterns) or "UNLISTED"]))
         return
     print(f"{label}: score = killed (timeouts included) / tested")
     print(f"{'module':<14} {'mutants':>7} {'killed':>6} {'timeout':>7} {'survived':>8} {'no test':>7} "
@@ -250,6 +284,15 @@ def report(label: str, res: dict[str, dict[str, int | None]], modules: list[str]
         score = f"{100.0 * (n['killed'] + n['timeout']) / tested:5.1f}%" if tested else "     -"
         print(f"{module:<14} {len(res[module]):>7} {n['killed']:>6} {n['timeout']:>7} {n['survived']:>8} "
               f"{n['no test']:>7} {n['untested']:>8} {score:>6}")
+        patterns = classified(module)
+        if patterns is not None:
+            kinds = Counter(kind_of(name, patterns) or "unlisted"
+                            for name, code in res[module].items() if survived(code))
+            rest = tested - kinds["equivalent"] - kinds["unreachable"]
+            exact = "" if kinds["unlisted"] == 0 else f" (a lower bound: {kinds['unlisted']} survivors not in the list)"
+            print(f"{'':<14} survivors: " + ", ".join(f"{kinds[k]} {k}" for k in (*KINDS, "unlisted")) +
+                  (f"; non-equivalent {100.0 * (n['killed'] + n['timeout']) / rest:5.1f}% "
+                   f"({n['killed'] + n['timeout']} / {rest}){exact}" if rest else ""))
 
 
 def run(work: Path, *, jobs: int, retest: bool, only: Path | None, lines: bool) -> None:
