@@ -215,3 +215,37 @@ def test_modal_setup_orientation_for_more_inputs_than_outputs() -> None:
     assert (cr.rows, cr.cols) == (5, 2)
     g = c @ np.linalg.solve(0.8j * np.eye(9) - a, b) + d
     assert cr.fast(np.array([0.8]))[0] == pytest.approx(scipy.linalg.svdvals(g)[0], rel=1e-10)
+
+
+@pytest.mark.parametrize("shape", [(6, 1, 1), (9, 2, 3)])
+def test_frequency_responses_with_a_unit_feedthrough(shape: tuple[int, int, int]) -> None:
+    # D = 1 (every entry exactly one, e.g. a unit direct path of a SISO filter): both classes' fast()
+    # include it.  Reference: a dense evaluation of C (j w I - A)^-1 B + D and its SVD by numpy.
+    n, nu, ny = shape
+    a, b, c, _ = _system(31 + n, n, nu, ny, feedthrough=False)
+    d = np.ones((ny, nu))
+    eig = norms._eig_lr(a)
+    cr = norms._CompiledResponse(k, (a, b, c, d), k.modal_setup(*eig, b, c, d))
+    py = norms._FrequencyResponse(a, b, c, d, eig)
+    omega = np.array([0.0, 0.4, 1.3, 7.0])
+    ref = [scipy.linalg.svdvals(c @ np.linalg.solve(1j * w * np.eye(n) - a, b) + d)[0] for w in omega]
+    np.testing.assert_allclose(cr.fast(omega), ref, rtol=1e-10)
+    np.testing.assert_allclose(py.fast(omega), ref, rtol=1e-10)
+
+
+def test_a_budget_of_one_hamiltonian_problem_is_the_compiled_first_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    # max_iter = 1: the compiled first pass (modal form, peak search, Hamiltonian, square-reduced Arnoldi) is
+    # that one problem; when it certifies its bound, the norm is returned without the NumPy search.
+    # Reference: slycot's ab13dd.
+    real_first_pass = k.first_pass
+    calls: list[float] = []
+
+    def counting_first_pass(*args):  # type: ignore[no-untyped-def]
+        out = real_first_pass(*args)
+        calls.append(float(out[-4]))
+        return out
+
+    monkeypatch.setattr(k, "first_pass", counting_first_pass)
+    a, b, c, d = _system(41, 16, 3, 22)
+    assert sigma_hinf_norm(a, b, c, d, max_iter=1) == pytest.approx(_ab13dd(a, b, c, d), rel=1e-9)
+    assert len(calls) == 1 and calls[0] > 0

@@ -511,18 +511,21 @@ def test_hamiltonian_with_feedthrough_has_its_axis_eigenvalues_at_the_level_cros
         assert float(np.min(np.abs(sv - g))) <= 1e-7 * g
 
 
-def test_modal_frequency_response_applies_v_inverse_and_v_to_complex_vectors() -> None:
+@pytest.mark.parametrize(("n", "k"), [(9, 3), (100, 30)])
+def test_modal_frequency_response_applies_v_inverse_and_v_to_complex_vectors(n: int, k: int) -> None:
     # V holds LAPACK's right eigenvectors (a complex pair stored as the columns Re v, Im v); V^-1 r for
     # a complex r (the residuals of the iterative refinement) against numpy's LU solve with V itself.
+    # (100, 30): r's 30 columns (as many inputs) make _product split V^-1 r into row blocks of a real
+    # output, so the real and imaginary parts must go through it separately.
     rng = np.random.default_rng(5)
-    n = 9
     a, b, c, d = random_system(rng, n)
     fr = norms._FrequencyResponse(a, b, c, d)
     assert fr.modal and fr.pos.size > 0
+    assert (norms._GEMM_ONE_THREAD // (n * k) < n) is (n == 100)
     v = fr.vr.astype(complex)
     v[:, fr.pos] = fr.vr[:, fr.pos] + 1j * fr.vr[:, fr.pos + 1]
     v[:, fr.pos + 1] = np.conj(v[:, fr.pos])
-    r = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
+    r = rng.standard_normal((n, k)) + 1j * rng.standard_normal((n, k))
     np.testing.assert_allclose(fr._v_inverse(r), np.linalg.solve(v, r), rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(fr._v_times(r), v @ r, rtol=1e-12, atol=1e-12)
 
@@ -558,3 +561,30 @@ def test_sqrt_lambda_max_of_repeated_eigenvalues_stays_finite() -> None:
         q, _ = np.linalg.qr(rng.standard_normal((30, 3, 3)) + 1j * rng.standard_normal((30, 3, 3)))
         gram = q @ np.diag(diag) @ np.conj(np.swapaxes(q, -1, -2))
         np.testing.assert_allclose(norms._sqrt_lambda_max(gram), np.sqrt(2.0), rtol=1e-8)
+
+
+@pytest.mark.parametrize("defective", [False, True])
+def test_exact_response_of_a_large_triangular_system_matches_back_substitution(defective: bool) -> None:
+    # n = 100 (>= _MODAL_EXACT_MIN_N: exact() uses the modal form with iterative refinement when A has an
+    # eigenvector basis).  A upper triangular (a Schur form) with non-normal coupling: its eigenvector
+    # basis has a condition number of about 1e6, below the modal threshold (1e8), so the first modal solve
+    # is off by about 1e-10 and only the refinement makes exact() as accurate as a backward-stable solve.
+    # With pairs of equal eigenvalues (defective, no eigenvector basis) the LU path serves.  B's last row is
+    # zero: the last state's mode is not driven (its modal input V^-1 B is exactly 0).
+    # Reference: scipy's back substitution with the triangular j w I - A (componentwise backward stable,
+    # Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., 2002, ch. 8), then numpy's SVD.
+    rng = np.random.default_rng(2)
+    n = 100
+    lam = -np.linspace(0.5, 5.0, n)
+    if defective:
+        lam = np.repeat(lam[::2], 2)
+    a = np.diag(lam) + 0.2 * np.triu(rng.standard_normal((n, n)), 1)
+    b, c = rng.standard_normal((n, 3)), rng.standard_normal((4, n))
+    b[-1] = 0.0
+    d = np.zeros((4, 3))
+    fr = norms._FrequencyResponse(a, b, c, d)
+    assert n >= norms._MODAL_EXACT_MIN_N and fr.modal is not defective
+    for w in (0.0, 1.0, 3.0):
+        x = scipy.linalg.solve_triangular(1j * w * np.eye(n) - a, b.astype(complex))
+        ref = np.linalg.svd(c @ x + d, compute_uv=False)[0]
+        assert fr.exact(w) == pytest.approx(ref, rel=1e-14)
