@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from nd_sets import N_MODES, identities, modal_set, real_truth, truth
 
-from lpv_model_server import ModelSet, StateSpaceModel, align_modes
+from lpv_model_server import ModelSet, StateSpaceModel, align_modes, modal_form_set
 from lpv_model_server.alignment import edge_distances
 from lpv_model_server.errors import InvalidValueError
 from lpv_model_server.parameter_grid import ParameterGrid
@@ -276,8 +276,9 @@ def test_an_inconsistent_face_is_described_exactly() -> None:
 def _pair_loop_set(r: float) -> tuple[ModelSet, list[tuple[np.ndarray, np.ndarray]]]:
     """A 2 x 2 set of one complex pair whose input shape ``beta = (1, r e^{j phi})`` steps by a quarter turn of
     ``phi`` from corner to corner round the cell, with output shape ``gamma = conj(beta)`` (equal norms at every
-    point, so the modal form's balancing scales every point alike).  Random dense basis at every point.
-    Returns the set and each point's ``(beta, gamma)``."""
+    point, so the modal form's balancing scales every point alike), and a real mode below the pair's frequency at
+    point 0 only (so each point's own, frequency, order of the two kinds is not point 0's).  Random dense basis
+    at every point.  Returns the set and each point's ``(beta, gamma)`` of the pair."""
     rng = np.random.default_rng(5)
     grid = ParameterGrid({"x": [0.0, 1.0], "y": [0.0, 1.0]})
     quarter = {(0, 0): 0, (1, 0): 1, (1, 1): 2, (0, 1): 3}
@@ -286,11 +287,13 @@ def _pair_loop_set(r: float) -> tuple[ModelSet, list[tuple[np.ndarray, np.ndarra
         beta = np.array([1.0, r * np.exp(0.5j * np.pi * quarter[(int(px), int(py))])])
         gamma = np.conj(beta)
         # rows [2 Re beta; -2 Im beta] and columns [Re gamma, Im gamma] of the block [[s, w], [-w, s]]
-        b = np.vstack([2.0 * beta.real, -2.0 * beta.imag])
-        c = np.column_stack([gamma.real, gamma.imag])
-        t = np.eye(2) + 0.3 * rng.normal(size=(2, 2))
+        b = np.vstack([2.0 * beta.real, -2.0 * beta.imag, [0.7, 0.4]])
+        c = np.column_stack([gamma.real, gamma.imag, [0.5, -0.6]])
+        real = -3.0 if px == py == 0 else -12.0  # |lambda| of the pair: 8.02
+        a = np.array([[-0.5, 8.0, 0.0], [-8.0, -0.5, 0.0], [0.0, 0.0, real]])
+        t = np.eye(3) + 0.3 * rng.normal(size=(3, 3))
         ti = np.linalg.inv(t)
-        models.append(StateSpaceModel(t @ np.array([[-0.5, 8.0], [-8.0, -0.5]]) @ ti, t @ b, c @ ti))
+        models.append(StateSpaceModel(t @ a @ ti, t @ b, c @ ti))
         shapes.append((beta, gamma))
     return ModelSet.on_grid(grid, models), shapes
 
@@ -314,5 +317,7 @@ def test_a_complex_pair_twists_a_face_when_its_loop_phase_exceeds_a_quarter_turn
     assert twisted == (r > 0.65)
     al = align_modes(ms)
     assert al.inconsistent_faces == ()
-    want = [{"axes": ["x", "y"], "cell": [0, 0], "points": list(corners), "modes": [0]}] if twisted else []
+    assert [list(mm.block_sizes) for mm in modal_form_set(ms)] == [[1, 2]] + [[2, 1]] * 3
+    pair = al.models[0].block_sizes.index(2)  # aligned order: point 0's
+    want = [{"axes": ["x", "y"], "cell": [0, 0], "points": list(corners), "modes": [pair]}] if twisted else []
     assert list(al.twisted_faces) == want
