@@ -21,10 +21,11 @@ kernels are checked against it in tests/core/test_hinf_kernels.py, which is not 
 Survivors are listed with ``--report --survivors`` and shown with
 ``cd <staging>/<module> && ../../.venv/bin/mutmut show NAME``.
 
-mutmut's map of tests to functions is collected again whenever the module or a test file changed (then the
+mutmut's map of tests to functions is collected again whenever the module or a test file it can run changed (then the
 survivors are tried again), and each mutant runs only the tests that execute its statement
 (scripts/mutation_lines.py; ``--all-tests``: every test of its function).  :data:`SECOND` selections test a
-module's survivors again in another configuration (``norms-compiled``: the compiled Hinf kernels on).
+module's survivors again in another configuration (``norms-compiled``: the compiled Hinf kernels on;
+``gridding-cluster``: the tests of the cluster path's pieces).
 """
 
 from __future__ import annotations
@@ -76,6 +77,10 @@ MODULES: dict[str, tuple[str, ...]] = {
 SECOND: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
     "norms-compiled": ("norms", ("tests/core/test_norms.py", "tests/core/test_hinf_kernels.py",
                                  "-k", "compiled or test_hinf_kernels"), {"LPV_MODEL_SERVER_JIT": "1"}),
+    # gridding's cluster path (never reached in process: ``executor.remote`` is false and ``depth`` is None):
+    # the task functions a worker runs, the model-free copies they are sent, the profiles cut at a depth and the
+    # screening of many spans at once, called directly in the mutated process.
+    "gridding-cluster": ("gridding", ("tests/core/test_gridding_stages.py",), {}),
 }
 #: mutmut's exit codes (mutmut/stats.py): 1 and 3 killed, 0 survived, 5 and 33 no test reaches the
 #: mutant, 36 and the CPU-limit signals timeout (counted as killed), None not yet tested.
@@ -114,10 +119,15 @@ def staging(base: str | None, module: str) -> Path:
 
 
 def _digest(work: Path) -> str:
-    """A digest of the staging ``work``'s module source and of its whole test tree."""
+    """A digest of the staging ``work``'s module source and of the tests its selection can run: the test files
+    and directories of the selection, and every file of the test tree that is not a test module (conftest.py,
+    the shared references); a test file outside the selection is never collected."""
     digest = hashlib.sha256(_source(work.name).read_bytes())
     tests = (work / "tests").resolve()
+    chosen = [(ROOT / arg).resolve() for arg in _selection(work.name) if (ROOT / arg).exists()]
     for path in sorted(tests.rglob("*.py")):
+        if path.name.startswith("test_") and not any(path == c or c in path.parents for c in chosen):
+            continue
         digest.update(path.relative_to(tests).as_posix().encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
 
