@@ -98,6 +98,7 @@ def test_interpolation_bound_keeps_equality(criterion: str) -> None:
     assert interpolation_errors(ms, 0, 2, metric="h2", sigma=SIGMA) == {1: delta}
     red = agssd(ms, delta=delta, sigma=SIGMA, criterion=criterion)  # type: ignore[arg-type]
     assert red.retained == (0, 2) and red.dropped_errors == {1: delta}
+    assert red.evaluated == {(0, 2): delta}  # the span of one dropped point is recorded, with its error
     assert agssd(ms, delta=below(delta), sigma=SIGMA, criterion=criterion).retained == (0, 1, 2)  # type: ignore[arg-type]
 
 
@@ -238,3 +239,41 @@ def test_optimal_tensor_meets_the_bound_with_the_fewest_points(altitudes: int, b
     kept = tuple(list(r) for r in red.retained_axes)
     assert len(red.retained) == best
     assert max(_bilinear_errors(gains, kept).values(), default=0.0) <= 1.0 + 1e-9 and red.certified  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("shape", "bumps"), [((4, 5), [((3, 4), 0.6), ((1, 3), 0.6)]),
+                                              ((5, 3), [((1, 2), 1.0), ((2, 1), 0.8)]),
+                                              ((5, 3), [((0, 0), 0.8), ((1, 1), 0.6), ((0, 1), 0.6)]),
+                                              ((5, 3), [((4, 0), 0.6), ((0, 0), 0.6), ((1, 1), 0.6)]),
+                                              ((5, 4), [((0, 2), 1.0), ((3, 3), 0.6), ((4, 1), 1.2)]),
+                                              ((5, 4), [((3, 1), 0.6), ((4, 0), 1.0)])])
+def test_optimal_tensor_is_the_fewest_points_then_the_smallest_worst(
+        shape: tuple[int, int], bumps: list[tuple[tuple[int, int], float]]) -> None:
+    # Bilinear gains g = i + j with bumps of 0.6 to 1 (errors sqrt 3 |g_interp - g|, closed form), on grids whose
+    # longer axis is either one: brute force over every tensor sub-grid gives the fewest points meeting delta = 1,
+    # and among those the smallest worst error, which the result must have.  In the first four the lines through
+    # the grid's corners need fewer values than the lines through the bumps (a lower bound taken from other lines
+    # is too high); in the last two the sub-grids of the fewest points have different worst errors.
+    import itertools
+
+    from lpv_model_server.parameter_grid import ParameterGrid
+
+    grid = ParameterGrid({"mach": np.linspace(0.5, 0.9, shape[0]), "altitude": np.linspace(0.0, 9000.0, shape[1])})
+    gains = np.add.outer(np.arange(float(shape[0])), np.arange(float(shape[1])))
+    for at, b in bumps:
+        gains[at] += b
+
+    def subsets(n: int) -> list[list[int]]:
+        return [[0, *c, n - 1] for r in range(n - 1) for c in itertools.combinations(range(1, n - 1), r)]
+
+    feasible = []
+    for kept in itertools.product(subsets(shape[0]), subsets(shape[1])):
+        worst = max(_bilinear_errors(gains, kept).values(), default=0.0)
+        if worst <= 1.0 + 1e-9:
+            feasible.append((len(kept[0]) * len(kept[1]), worst, kept))
+    count, worst, _ = min(feasible, key=lambda f: f[:2])
+    ties = [f for f in feasible if f[0] == count]
+    red = agssd(gain_models(gains.reshape(-1).tolist()), delta=1.0, criterion="optimal", grid=grid, sigma=SIGMA)
+    assert len(red.retained) == count and red.certified
+    assert red.max_error == pytest.approx(worst, rel=1e-9)
+    assert any(tuple(tuple(r) for r in f[2]) == red.retained_axes for f in ties if abs(f[1] - worst) <= 1e-9 * worst)

@@ -326,3 +326,26 @@ def test_interpolate_modal_is_the_elementwise_lerp_with_its_eigenvalues(smooth_s
         interpolate_modal(a, al.models[0], t)
     with pytest.raises(InvalidValueError, match="different block structures"):
         interpolate_modal(a, a.with_model(a.model, block_sizes=tuple(reversed(a.block_sizes))), t)
+
+
+@pytest.mark.parametrize("metric", ["h2", "hinf"])
+def test_optimal_skips_candidates_that_cannot_win_and_prefers_the_smaller_worst(metric: Metric) -> None:
+    # Gains g_i = i^2 on 11 points: on a span (i, k) of G^i = g_i / (s + 1) the chord misses j^2 by (j - i)(k - j)
+    # (closed form), so the error at j is that times ||1/(s+1)|| (1/sqrt 2 in H2; 1 in Hinf, |1/(jw + 1)| peaking
+    # at w = 0), largest at the middle.  With delta = 22 units, (0, 10) fails (25) and every (0, m, 10)
+    # meets the bound, with worst max(m^2, (10 - m)^2) / 4: the fewest points are 3, and the smallest worst is
+    # at m = 5 (6 units), not at the greedy criterion's m = 9 (20 units).  At k = 10 the optimal search has 9
+    # candidate predecessors of count 2, ordered by their own worst (increasing with m); the first 8 give the
+    # key 6, below the 9th's worst (20): its batch is empty and the search ends the level there.
+    unit = 1 / np.sqrt(2) if metric == "h2" else 1.0
+    ms = real_mode_models([float(i * i) for i in range(11)])
+    delta = 22 * unit
+
+    def worst(i: int, k: int) -> float:
+        return max((j - i) * (k - j) for j in range(i + 1, k)) * unit if k > i + 1 else 0.0
+
+    assert worst(0, 10) > delta and all(max(worst(0, m), worst(m, 10)) <= delta for m in range(1, 10))
+    best = agssd(ms, delta=delta, criterion="optimal", metric=metric, sigma=0.0)
+    assert best.retained == (0, 5, 10)
+    assert best.max_error == pytest.approx(6 * unit, rel=1e-6)
+    assert agssd(ms, delta=delta, criterion="interpolation", metric=metric, sigma=0.0).retained == (0, 9, 10)

@@ -288,6 +288,12 @@ def test_optimal_on_a_grid_whose_longer_axis_is_not_the_first() -> None:
                         best = count if best is None else min(best, count)
         red = agssd(al, delta=delta, criterion="optimal")
         assert len(red.retained) == best and red.certified
+    # The index sets enumerated are those of the shorter axis (Mach, 3 values: at most 2 sets), named in the refusal.
+    with pytest.raises(GridError, match=r"would enumerate (\d) sub-grids of the axes other than 'altitude'") as info:
+        agssd(al, delta=0.08, criterion="optimal", max_enumeration=0)
+    match = re.search(r"enumerate (\d) sub-grids", str(info.value))
+    assert match is not None and int(match.group(1)) <= 2
+    assert agssd(al, delta=0.08, criterion="optimal", max_enumeration=2).retained == red.retained
 
 
 @pytest.mark.parametrize("criterion", ["agssd", "interpolation", "optimal"])
