@@ -277,3 +277,32 @@ def test_optimal_tensor_is_the_fewest_points_then_the_smallest_worst(
     assert len(red.retained) == count and red.certified
     assert red.max_error == pytest.approx(worst, rel=1e-9)
     assert any(tuple(tuple(r) for r in f[2]) == red.retained_axes for f in ties if abs(f[1] - worst) <= 1e-9 * worst)
+
+
+def test_optimal_tensor_keeps_an_error_equal_to_delta_at_a_node_point() -> None:
+    # Bilinear gains g = i + j on a 5 x 4 grid with g lowered by 4 at (mach 0, altitude 2): keeping altitudes
+    # (0, 2, 3), the point (0, 1) on the first Mach slice is the midpoint of (0, 0) and (0, 2), interpolated to
+    # (0 + (2 - 4)) / 2 = -1 against g = 1: its error is 2 sqrt 3, exactly h2_closed_form(2) (integer and half
+    # gains: exact).  With delta equal to it, that first slice is within the bound ("<="), and the fewest points
+    # (brute force over every tensor sub-grid, closed-form errors) are 3 x 3; one float less, 3 x 4.
+    import itertools
+
+    from lpv_model_server.parameter_grid import ParameterGrid
+
+    grid = ParameterGrid({"mach": [0.5, 0.6, 0.7, 0.8, 0.9], "altitude": np.linspace(0.0, 9000.0, 4)})
+    gains = np.add.outer(np.arange(5.0), np.arange(4.0))
+    gains[0, 2] -= 4.0
+    delta = h2_closed_form(2.0)
+
+    def fewest(bound: float) -> int:
+        subsets = [[[0, *c, n - 1] for r in range(n - 1) for c in itertools.combinations(range(1, n - 1), r)]
+                   for n in (5, 4)]
+        return min(len(m) * len(a) for m, a in itertools.product(*subsets)
+                   if max(_bilinear_errors(gains, (m, a)).values(), default=0.0) <= bound)
+
+    models = gain_models(gains.reshape(-1).tolist())
+    red = agssd(models, delta=delta, criterion="optimal", grid=grid, sigma=SIGMA)
+    assert fewest(delta) == 9 and len(red.retained) == 9 and red.retained_axes[1] == (0, 2, 3)
+    assert red.dropped_errors[1] == delta and red.max_error == delta and red.certified
+    tighter = agssd(models, delta=below(delta), criterion="optimal", grid=grid, sigma=SIGMA)
+    assert fewest(below(delta)) == 12 and len(tighter.retained) == 12
