@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from lpv_model_server.alignment import align_modes
-from lpv_model_server.distributed import TASKS_PER_WORKER, Executor, open_executor
+from lpv_model_server.distributed import TASKS_PER_WORKER, Executor, open_executor, task_count
 from lpv_model_server.gridding import agssd
 from lpv_model_server.io import load_model_set, save_grid, save_model_set
 from lpv_model_server.modal import modal_form_set
@@ -70,18 +70,22 @@ PROJECT = (8, 32, 128)
 
 
 class Timed:
-    """An executor that records each ``map`` (and ``read``): its task kind, units (calls; spans of the search),
-    tasks, wall time, and CPU seconds (of this process in process; of all the workers on a cluster)."""
+    """An executor that records each ``map`` (and ``read``): its task kind, units (calls; the evaluations of
+    the parts a map over :meth:`parts` is cut into), the fewest units per task asked for (``parts``' ``least``;
+    ``None``: a map of calls), tasks, wall time, and CPU seconds (of this process in process; of all the
+    workers on a cluster)."""
 
     def __init__(self, inner: Executor) -> None:
         self.inner = inner
         self.remote = inner.remote
-        self.maps: list[tuple[str, int, int, float, float, float]] = []
+        self.maps: list[tuple[str, int, int | None, int, float, float, float]] = []
+        self.cut: tuple[int, int] | None = None  # the last parts(total, least), taken by the next map
         client = getattr(inner, "client", None)
         self.cpu: Callable[[], float] = (lambda: sum(client.run(_cpu_seconds).values())) if client else _cpu_seconds
 
-    def parts(self, total: int) -> list[slice]:
-        return self.inner.parts(total)
+    def parts(self, total: int, least: int = 1) -> list[slice]:
+        self.cut = (total, least)
+        return self.inner.parts(total, least)
 
     def read_models(self, models: ModelSet, path: str) -> bool:
         return self.inner.read_models(models, path)
@@ -101,9 +105,11 @@ class Timed:
         t0 = time.perf_counter()
         out = run(fn, over, stage=stage, **constants)
         wall, own = time.perf_counter() - t0, _cpu_seconds() - own0
-        units = sum(len(part) for part in over["spans"]) if "spans" in over else len(out)
+        # A map over the parts of parts(total, least) (one call per part), or a map of calls.
+        units, least = self.cut if self.cut else (len(out), None)
+        self.cut = None
         tasks = getattr(self.inner, "submitted", 0) - before  # 0 in process: calls, no tasks
-        self.maps.append((fn.__name__, units, tasks, wall, self.cpu() - c0, own))
+        self.maps.append((fn.__name__, units, least, tasks, wall, self.cpu() - c0, own))
         return out
 
 
@@ -202,7 +208,7 @@ def _split(result: dict[str, Any]) -> tuple[dict[str, tuple[float, float]], dict
     for name in STEPS:
         s = result["steps"][name]
         per_step[name] = (s["wall"], sum(t for *_, t, _, _ in s["maps"]))
-        for kind, units, ntasks, t, cpu, _ in s["maps"]:
+        for kind, units, _, ntasks, t, cpu, _ in s["maps"]:
             row = kinds.setdefault(kind, [0, 0, 0.0, 0.0])
             row[0] += units
             row[1] += ntasks
@@ -244,13 +250,19 @@ def report(local: dict[str, Any], dist: dict[str, Any], workers: int) -> None:
     print("(units: calls, or spans / pairs of the grid-reduction search, which runs on the client in process; "
           "seconds of wall time unless cpu; compute: the workers' seconds in the tasks, from Dask's task stream; "
           "worker cpu: the CPU seconds of all workers during the maps)")
-    lengths = [units for name in STEPS for _, units, *_ in dsteps[name]["maps"]]
+    maps = [m for name in STEPS for m in dsteps[name]["maps"]]
     o = dist["overhead"]
     k = sum(int(row[1]) for row in dk.values())
 
-    def tasks(n: int) -> int:
-        """Tasks of the build on n workers: each map of L units cut into ceil(L / ceil(L / (4 n))) tasks."""
-        return sum(-(-length // -(-length // (TASKS_PER_WORKER * n))) for length in lengths)
+    def map_tasks(units: int, least: int | None, n: int, fixed: bool) -> int:
+        """Tasks of a map on n workers: a map of calls cut into batches of ceil(L / (4 n)) calls; a map over
+        parts into task_count(L, n, least) parts (with ``fixed``: 4 n parts whatever their size, as before)."""
+        if least is None:
+            return -(-units // -(-units // (TASKS_PER_WORKER * n)))
+        return min(units, TASKS_PER_WORKER * n) if fixed else task_count(units, n, least)
+
+    def tasks(n: int, fixed: bool = False) -> int:
+        return sum(map_tasks(m[1], m[2], n, fixed) for m in maps)
 
     print(f"\nwhere the time goes on {workers} workers: the client's own work (outside maps) S = {serial:.2f} s; in "
           f"maps {t_dist - serial:.2f} s wall for W = {w:.2f} s of task compute ({w / workers:.2f} s per worker), "
@@ -261,9 +273,9 @@ def report(local: dict[str, Any], dist: dict[str, Any], workers: int) -> None:
     print(f"serial fraction of the run on workers s = S / (S + W) = {serial:.2f} / ({serial:.2f} + {w:.2f}) = "
           f"{serial / (serial + w):.3f}; in process the client-only part (no maps there) is {serial_local:.2f} / "
           f"{t_local:.2f} = {serial_local / t_local:.3f}")
-    print(f"tasks K = {k} on {workers} workers ({sum(lengths)} units); scheduler overhead o = {1e3 * o:.3f} ms per "
-          f"task (no-op map on the same cluster); {dist['scattered']} objects scattered from the client "
-          f"(directly to the workers: {dist['direct']})")
+    print(f"tasks K = {k} on {workers} workers ({sum(m[1] for m in maps)} units); scheduler overhead o = "
+          f"{1e3 * o:.3f} ms per task (no-op map on the same cluster); {dist['scattered']} objects scattered from "
+          f"the client (directly to the workers: {dist['direct']})")
     print(f"machine load average (1 min) before / after each run: in-process {local['load'][0]:.1f} / "
           f"{local['load'][1]:.1f}, workers {dist['load'][0]:.1f} / {dist['load'][1]:.1f} on {os.cpu_count()} cores")
     print(f"cluster start-up {dist['cluster_start']:.2f} s (not in the totals); client peak RSS: in-process "
@@ -271,17 +283,20 @@ def report(local: dict[str, Any], dist: dict[str, Any], workers: int) -> None:
     print(f"speed-up in-process / {workers} workers: {t_local / t_dist:.2f}x")
     # The same model from CPU seconds (what the run would take without other load on the machine): the
     # client's CPU outside maps, the workers' CPU in maps, against the in-process CPU.
-    s_cpu = cpu_client - sum(m[5] for name in STEPS for m in dsteps[name]["maps"])
-    w_cpu = sum(m[4] for name in STEPS for m in dsteps[name]["maps"])
-    print(f"\nT(N) = S + W / N + K(N) o{'':>6}{'workers N':>10}{'tasks K':>9}{'T(N) s':>10}{'speed-up':>10}"
-          f"{'from CPU s':>12}{'speed-up':>10}")
+    s_cpu = cpu_client - sum(m[6] for m in maps)
+    w_cpu = sum(m[5] for m in maps)
+    print("\nT(N) = S + sum over maps of w / min(N, K_map(N)) + K(N) o      workers N  tasks K   T(N) s  speed-up"
+          "  from CPU s  speed-up   | 4 N parts per map: tasks K  T(N) s  speed-up")
 
-    def model(n: int, serial: float, work: float) -> float:
-        return serial + work / n + tasks(n) * o
+    def model(n: int, serial: float, work: float, fixed: bool = False) -> float:
+        # A map's share w of the work (by its workers' CPU seconds) spreads over at most its tasks.
+        spread = sum(float(work * m[5] / w_cpu) / min(n, max(1, map_tasks(m[1], m[2], n, fixed))) for m in maps)
+        return serial + spread + tasks(n, fixed) * o
 
     for n in (workers, *PROJECT):
-        wall, cpu = model(n, serial, w), model(n, s_cpu, w_cpu)
-        print(f"{'':>30}{n:>10}{tasks(n):>9}{wall:>10.2f}{t_local / wall:>10.2f}{cpu:>12.2f}{cpu_local / cpu:>10.2f}"
+        wall, cpu, old = model(n, serial, w), model(n, s_cpu, w_cpu), model(n, serial, w, fixed=True)
+        print(f"{'':>60}{n:>11}{tasks(n):>9}{wall:>9.2f}{t_local / wall:>10.2f}{cpu:>12.2f}{cpu_local / cpu:>10.2f}"
+              f"{'':>23}{tasks(n, True):>9}{old:>8.2f}{t_local / old:>10.2f}"
               + (f"   (measured {t_dist:.2f} s)" if n == workers else ""))
     print(f"(wall: S = {serial:.2f} s, W = {w:.2f} s, against the in-process {t_local:.2f} s; from CPU: S = "
           f"{s_cpu:.2f} s of the client outside maps, W = {w_cpu:.2f} s of the workers in maps, against the "

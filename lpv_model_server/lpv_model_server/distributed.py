@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from .model import ModelSet, StateSpaceModel
 
 __all__ = ["CONNECT_TIMEOUT_S", "IN_PROCESS", "ClusterError", "DaskExecutor", "Executor", "open_executor",
-           "worker_versions"]
+           "task_count", "worker_versions"]
 
 R = TypeVar("R")
 Progress = Callable[[str, int, int], None]
@@ -58,6 +58,14 @@ Progress = Callable[[str, int, int], None]
 CONNECT_TIMEOUT_S = 10.0
 #: Tasks per worker of one map (batches of consecutive calls): load balance against per-task cost.
 TASKS_PER_WORKER = 4
+
+
+def task_count(total: int, workers: int, least: int = 1) -> int:
+    """Parts of ``total`` units of work on ``workers`` workers (:meth:`DaskExecutor.parts`):
+    :data:`TASKS_PER_WORKER` per worker, fewer where they would hold less than ``least`` units each
+    (on many workers tasks not much dearer than the scheduler's cost of a task would cost more than they
+    spread), one at least."""
+    return min(total, TASKS_PER_WORKER * workers, max(1, total // max(1, least)))
 #: MALLOC_TRIM_THRESHOLD_ of the workers of a local cluster (bytes; see :func:`open_executor`).
 MALLOC_TRIM_BYTES = 1 << 27
 #: MALLOC_MMAP_THRESHOLD_ of the workers of a local cluster (bytes): glibc's largest (32 MiB on 64 bits).
@@ -117,8 +125,9 @@ class Executor:
         """Let the workers read ``models`` (loaded from the file ``path``) from that file: no-op in process."""
         return False
 
-    def parts(self, total: int) -> list[slice]:
-        """How to cut ``total`` vectorised evaluations into calls of :meth:`map`: here one call for all."""
+    def parts(self, total: int, least: int = 1) -> list[slice]:
+        """How to cut ``total`` vectorised evaluations into calls of :meth:`map` (on a cluster parts of at
+        least ``least`` evaluations where there are enough): here one call for all."""
         return [slice(0, total)] if total else []
 
     def map(self, fn: Callable[..., R], over: Mapping[str, Sequence[Any]], *, stage: str,
@@ -346,9 +355,10 @@ class DaskExecutor(Executor):
     def _workers(self) -> int:
         return max(1, len(self.client.scheduler_info()["workers"]))
 
-    def parts(self, total: int) -> list[slice]:
-        """``total`` vectorised evaluations cut into :data:`TASKS_PER_WORKER` parts per worker (or fewer)."""
-        n = min(total, TASKS_PER_WORKER * self._workers())
+    def parts(self, total: int, least: int = 1) -> list[slice]:
+        """``total`` vectorised evaluations cut into :data:`TASKS_PER_WORKER` parts per worker, or fewer of at
+        least ``least`` evaluations each (:func:`task_count`)."""
+        n = task_count(total, self._workers(), least)
         bounds = [total * q // n for q in range(n + 1)] if n else []
         return [slice(lo, hi) for lo, hi in itertools.pairwise(bounds)]
 
