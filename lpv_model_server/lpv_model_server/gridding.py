@@ -75,13 +75,10 @@ errors at the dropped points are evaluated in full on the final grid.
 On a cluster (an executor of :mod:`.distributed`) the searches stay here and their norms run as
 tasks, computed ahead in stages (:class:`_Ahead`): the greedy extension's and AGSSD's next spans
 or distances from the current point; for ``"optimal"`` the middle point of every span the
-programme is about to ask about (which rejects most of them), then, in two more maps, whole the
-spans it leaves open, each at the bound the programme is expected to ask it at (from its state
-before the stage and the stage's own profiles); what those expectations miss is checked here.  A
-span's record (its *profile*) computed at a bound is read at the bound the search asks (up to its
-own bound it gives the in-process answer, above it only what it decides there), so the search
-takes the same decisions and reports the same errors as in process (to rounding: the first points
-of many spans are screened in one batch).
+programme is about to ask about, which rejects most of them, the rest being checked here.  A
+span's record (its *profile*) is computed at ``delta`` and read at the bound the search asks, so
+the search takes the same decisions and reports the same errors as in process (to rounding: the
+first points of many spans are screened in one batch).
 """
 
 from __future__ import annotations
@@ -656,10 +653,6 @@ def interpolation_errors(models: Sequence[ModalModel], i: int, k: int, *, metric
     return _Interpolant(models, metric=metric, sigma=sigma, tol=tol).span(i, k)
 
 
-#: Candidates of a level that :func:`_optimal` asks about in one call (the bound tightens between calls).
-CANDIDATES_PER_CALL = 8
-
-
 def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, int], float]) -> list[int] | None:
     """Fewest retained points (shortest path over admissible spans), ties by the smaller worst error.
 
@@ -672,7 +665,7 @@ def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, 
     worst = [0.0] + [float("inf")] * (p - 1)
     pred = [-1] * p
     if isinstance(interp, _Ahead):
-        interp.count, interp.worst, interp.pred = count, worst, pred  # what it computes ahead follows them
+        interp.count = count  # what it computes ahead follows the counts found so far
     for k in range(1, p):
         levels: dict[int, list[int]] = {}
         for i in range(k):
@@ -691,9 +684,9 @@ def _optimal(p: int, delta: float, interp: _Checker, evaluated: dict[tuple[int, 
             best: tuple[float, int] | None = None
             pos = 0
             while pos < len(cands):
-                chunk = [i for i in cands[pos:pos + CANDIDATES_PER_CALL]
+                chunk = [i for i in cands[pos:pos + 8]
                          if best is None or (worst[i], i) < best]
-                pos += CANDIDATES_PER_CALL
+                pos += 8
                 if not chunk:
                     break
                 bound = delta if best is None else min(delta, best[0])
@@ -932,24 +925,16 @@ class _TensorSpans(_Spans):
         return _cumulative_answer(profile, bound)
 
 
-def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bounds: Sequence[float],
+def _span_profiles(checker: _Spans, spans: Sequence[tuple[int, int]], bound: float,
                    depth: int | None) -> list[Profile]:
-    """One task of :class:`_Ahead`: the profiles of a part of the spans, each at its own bound (one
-    ``checker.profiles`` call per distinct bound)."""
-    out: list[Profile] = [()] * len(spans)
-    at: dict[float, list[int]] = {}
-    for n, b in enumerate(bounds):
-        at.setdefault(b, []).append(n)
-    for b, ns in at.items():
-        for n, pr in zip(ns, checker.profiles([spans[n] for n in ns], b, depth), strict=True):
-            out[n] = pr
-    return out
+    """One task of :class:`_Ahead`: the profiles of a part of the spans."""
+    return checker.profiles(spans, bound, depth)
 
 
 def _tensor_profiles(interp: _Interpolant, grid: ParameterGrid, big: int, others: Sequence[Sequence[int]],
-                     spans: Sequence[tuple[int, int]], bounds: Sequence[float], depth: int | None) -> list[Profile]:
+                     spans: Sequence[tuple[int, int]], bound: float, depth: int | None) -> list[Profile]:
     """One task of :class:`_Ahead` on a tensor axis (the spans object built on the worker from shared parts)."""
-    return _span_profiles(_TensorSpans(interp, grid, big, others), spans, bounds, depth)
+    return _TensorSpans(interp, grid, big, others).profiles(spans, bound, depth)
 
 
 def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, int]]) -> list[float]:
@@ -962,12 +947,10 @@ def _pair_norms(checker: _Interpolant | _LineFamily, spans: Sequence[tuple[int, 
 #: counts of the programme are known before them).
 SPANS_PER_STAGE = 1 << 14
 STAGE_POINTS = 24
-#: Batches of points per span that the first map of a stage of the ``"optimal"`` search evaluates: the middle
-#: point (on a line all spans' at once; the bulk of the spans the search asks about are rejected by it).
+#: Batches of points per span that a stage of the ``"optimal"`` search evaluates: the middle point (on a line
+#: all spans' at once; the bulk of the spans the search asks about are rejected by it).
 OPTIMAL_DEPTH = 1
-#: Fewest points a task of a search's map evaluates (where a map has enough): about 0.1 to 0.4 ms each, so a
-#: task costs well above the scheduler's few milliseconds per task, and on many workers a small map is not
-#: cut into as many tasks as it has workers.
+#: Fewest points a task of a search's stage evaluates (where a stage has enough): about 0.1 to 0.4 ms each.
 TASK_POINTS = 256
 
 
@@ -977,37 +960,20 @@ class _Ahead:
     When the search asks about a span not computed yet, a stage computes it together with those the
     search will ask about next (``plan``):
 
-    * ``"all-before"``: the ``"optimal"`` dynamic programme (:func:`_optimal`) asks, at each ``k``,
-      about spans ``(i, k)`` level by level (the ``i`` of equal count), candidates of a level
-      :data:`CANDIDATES_PER_CALL` at a time; at ``delta`` until a span of the level is admissible,
-      then at the best key found.  A stage covers the next ``k'`` up to :data:`SPANS_PER_STAGE`
-      spans and expects every ``k'`` to be reached with ``count[k - 1]`` points (the points of a run
-      of equal counts are many, its ends few), so that the level that decides ``k'`` is known, and
-      its candidates, their order and ``worst`` are the programme's state before the stage.  Three
-      maps (:meth:`_stage`):
-
-      1. the middle point of every ``(i, k')`` whose ``i`` is in the levels up to the deciding one,
-         or in the stage (:data:`OPTIMAL_DEPTH` batches: most spans are rejected by it);
-      2. whole at ``delta``, the spans these leave open at ``delta`` among those the programme asks
-         at ``delta``: every span of the levels below the deciding one, and the first call of the
-         deciding level (``pred[k' - 1]`` first: for ``k' > k`` the expected winner of ``k' - 1``
-         from its middle points);
-      3. whole at the best key after that first call (computed here from the profiles of map 2),
-         the spans of the deciding level asked after it that the middle points leave open at it.
-
-      The programme then runs on the profiles; what they do not decide at the bound asked (a
-      stage whose expectation failed) is checked here, as in process.
+    * ``"all-before"``: the ``"optimal"`` dynamic programme asks, at each ``k``, about spans
+      ``(i, k)`` for most ``i < k``, nearly all of them rejected by their first points, at bounds
+      below ``delta`` once it has found one span.  A stage: every ``(i, k')``, ``i < k'``, for the
+      next ``k'`` up to :data:`SPANS_PER_STAGE` spans, each only to :data:`OPTIMAL_DEPTH` batches of
+      points; the spans these do not decide at the bound asked (the few that may win) are checked
+      here, as in process.
     * ``"extend"``: the greedy extension and AGSSD ask about ``(i, k)``, ``(i, k + 1)``, ... from one
       ``i``, at ``delta``.  A stage: ``(i, k)`` to ``(i, k + w - 1)`` whole, ``w`` twice the longest
       span asked about so far (at least two per part).
 
-    A profile computed at a bound ``b`` gives, through the checker's ``answer``, exactly what the
-    checker computes at any bound up to ``b``, and above ``b`` what it decides there (a rejection
-    by a batch above the bound asked; a whole admissible span): the same batches in the same order,
-    cut at the first one above the bound.  So the search takes the same decisions and records the
-    same errors as in process, whatever the expectations (they only decide what is computed where);
-    it computes some spans it does not ask about.  :meth:`pair` gives AGSSD's distances instead
-    (``task`` :func:`_pair_norms`).
+    Profiles are computed at ``delta``, the largest bound the search uses, and the checker's
+    ``answer`` gives from them exactly what it computes at the bound asked, so the search decides as
+    in process (it computes some spans it does not ask about).  :meth:`pair` gives AGSSD's
+    distances instead (``task`` :func:`_pair_norms`).
 
     Parameters
     ----------
@@ -1016,13 +982,13 @@ class _Ahead:
     delta : float
         The criterion's bound.
     executor : Executor
-        Where the stages run (a map is dealt out to as many tasks as ``executor.parts`` gives parts).
+        Where the stages run (a stage is dealt out to as many tasks as ``executor.parts`` gives parts).
     p : int
         Number of indices on the axis.
     plan : {"all-before", "extend"}
     task : callable
         :func:`_span_profiles`, :func:`_tensor_profiles` or :func:`_pair_norms`, called with ``spans``
-        (a part), ``bounds`` (one per span) and ``depth`` (not for pairs) and ``shared``.
+        (a part), ``bound`` and ``depth`` (not for pairs) and ``shared``.
     shared : dict
         The task's other keyword arguments (the checker without its models, ...): sent to every
         worker once.
@@ -1033,152 +999,65 @@ class _Ahead:
         self.checker, self.delta, self.executor, self.p, self.plan = checker, float(delta), executor, p, plan
         self.task, self.shared = task, shared
         self.longest = 1
-        #: The dynamic programme's state (its own lists, set by :func:`_optimal`): counts of retained points,
-        #: worst errors and predecessors of the points decided so far.
+        #: The dynamic programme's counts of retained points (its own list, set by :func:`_optimal`).
         self.count: list[int] = []
-        self.worst: list[float] = []
-        self.pred: list[int] = []
-        #: Profiles of the current stage ("all-before": of its middle points; "extend": whole at ``delta``).
         self.cache: dict[tuple[int, int], Any] = {}
-        #: "all-before": whole profiles of maps 2 and 3, with the bound each was computed at.
-        self.whole: dict[tuple[int, int], tuple[Profile, float]] = {}
-        #: "all-before": the first ``k`` of the current stage and the ``i`` of its levels.
-        self.start = 0
-        self.near: set[int] = set()
-        #: Spans the profiles did not decide at the bound asked, checked here.
-        self.checked_here = 0
 
-    def _compute(self, spans: Sequence[tuple[int, int]], bounds: Sequence[float],
-                 depth: int | None) -> list[Any]:
-        """One map: the task over ``spans`` (each at its bound), dealt out to the parts in turn."""
-        # In turn: a stage's spans grow longer (and dearer: an admissible span costs its length) from
-        # first to last, so consecutive slices would leave one task with most of the work.  Parts of at
-        # least TASK_POINTS points (a whole span's are its dropped points).
-        points = len(spans) if depth is not None or self.task is _pair_norms else sum(k - i for i, k in spans)
-        n = len(self.executor.parts(points, TASK_POINTS))
-        groups = [list(spans[q::n]) for q in range(n)]
-        how: dict[str, Any] = {} if self.task is _pair_norms else {"depth": depth}
-        over: dict[str, list[Any]] = {"spans": groups}
-        if self.task is not _pair_norms:
-            over["bounds"] = [list(bounds[q::n]) for q in range(n)]
-        res = self.executor.read(self.task, over, stage="grid reduction", **how, **self.shared)
-        out: list[Any] = [None] * len(spans)
-        for q, got in enumerate(res):
-            out[q::n] = got
-        return out
+    def _keys(self, asked: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+        i, k = asked[0]
+        if self.plan == "extend":
+            self.longest = max(self.longest, k - i)
+            w = max(2 * self.longest, 2 * len(self.executor.parts(self.p)))
+            keys = [(i, q) for q in range(k, min(self.p, k + w))]
+        else:
+            # The programme asks at k' about the i whose count is below count[k'] (up to the level
+            # that has an admissible span).  Expect count[k'] = count[k - 1] (the points of a run of
+            # equal counts are many, its ends few): the i < k of count[k - 1] are left out unless
+            # asked about now (then the run has ended at k).
+            if self.count and k > 0:
+                known = np.asarray(self.count[:k])
+                level = max(int(known[-1]) - 1, *(self.count[a] for a, _ in asked))
+                near = np.flatnonzero(known <= level)
+            else:
+                near = np.arange(k)
+            keys = []
+            for q in range(k, min(self.p, k + max(STAGE_POINTS, self.p // STAGE_POINTS))):
+                keys += [(int(a), q) for a in near] + [(a, q) for a in range(k, q)]
+                if len(keys) >= SPANS_PER_STAGE:
+                    break
+        return keys + [s for s in asked if s not in set(keys)]
 
     def _get(self, asked: Sequence[tuple[int, int]]) -> list[Any]:
         if any(s not in self.cache for s in asked):
-            if self.plan == "extend":
-                i, k = asked[0]
-                self.longest = max(self.longest, k - i)
-                w = max(2 * self.longest, 2 * len(self.executor.parts(self.p)))
-                keys = [(i, q) for q in range(k, min(self.p, k + w))]
-                keys += [s for s in asked if s not in set(keys)]
-                self.cache = dict(zip(keys, self._compute(keys, [self.delta] * len(keys), None), strict=True))
-            else:
-                self._stage(asked)
+            keys = self._keys(asked)
+            # Spans dealt out to the parts in turn: a stage's spans grow longer (and dearer: an
+            # admissible span costs its length) from first to last, so consecutive slices would
+            # leave one task with most of the work.
+            # Parts of at least TASK_POINTS points (a whole span's are its dropped points), so that on many workers
+            # a stage is not cut into tasks not much dearer than the scheduler's cost of one.
+            points = len(keys) if self.plan == "all-before" or self.task is _pair_norms else sum(k - i for i, k in keys)
+            n = len(self.executor.parts(points, TASK_POINTS))
+            groups = [keys[q::n] for q in range(n)]
+            how = {} if self.task is _pair_norms else {
+                "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
+            res = self.executor.read(self.task, {"spans": groups}, stage="grid reduction", **how, **self.shared)
+            self.cache = {s: pr for group, got in zip(groups, res, strict=True)
+                          for s, pr in zip(group, got, strict=True)}
         return [self.cache[s] for s in asked]
-
-    def _open(self, span: tuple[int, int], bound: float) -> bool:
-        """Whether the stage's middle point of ``span`` leaves it undecided at ``bound``."""
-        return self.checker.answer(self.cache[span], bound) is None
-
-    def _answer(self, span: tuple[int, int], bound: float) -> Answer:
-        """The span's answer at ``bound`` from its whole profile if it has one and it decides, else from its
-        middle point (``None``: neither decides).
-
-        Above the bound a whole profile was computed at, it decides a rejection (by a batch above the bound
-        asked), or admissibility if it was admissible at its own bound (all its points evaluated); not
-        otherwise: an exact profile cut by a rejection says nothing of its batches after it.
-        """
-        if span in self.whole:
-            pr, at = self.whole[span]
-            ans = self.checker.answer(pr, bound)
-            if ans is not None and (bound <= at or not ans[0] or (self.checker.answer(pr, at) or (False,))[0]):
-                return ans
-        return self.checker.answer(self.cache[span], bound)
-
-    def _stage(self, asked: Sequence[tuple[int, int]]) -> None:
-        """The three maps of an ``"all-before"`` stage (see the class documentation)."""
-        k = asked[0][1]
-        known = np.asarray(self.count[:k])
-        # The deciding level: count[k - 1] - 1, unless the programme asks now about an i of count[k - 1]
-        # (then the run of equal counts ended at k).
-        level = max(int(known[-1]) - 1, *(self.count[a] for a, _ in asked))
-        near = [int(a) for a in np.flatnonzero(known <= level)]
-        keys: list[tuple[int, int]] = []
-        ends: list[int] = []
-        for q in range(k, min(self.p, k + max(STAGE_POINTS, self.p // STAGE_POINTS))):
-            keys += [(a, q) for a in near] + [(a, q) for a in range(k, q)]
-            ends.append(q)
-            if len(keys) >= SPANS_PER_STAGE:
-                break
-        keys += [s for s in asked if s not in set(keys)]
-        # Middle points already computed (a stage started again inside the last one) are kept.
-        new = [s for s in keys if s not in self.cache]
-        got = dict(zip(new, self._compute(new, [self.delta] * len(new), OPTIMAL_DEPTH), strict=True)) if new else {}
-        self.cache = {s: self.cache[s] if s in self.cache else got[s] for s in keys}
-        self.whole = {s: v for s, v in self.whole.items() if s[1] >= k}
-        self.start, self.near = k, set(near)
-        worst = self.worst
-        lower = [i for i in near if self.count[i] < level]
-        top = sorted((i for i in near if self.count[i] == level), key=lambda i: (worst[i], i))
-        # Map 2: at delta, the levels below the deciding one and the deciding level's first call.
-        first: dict[int, list[int]] = {}
-        need: dict[tuple[int, int], float] = {}
-        guess = self.pred[k - 1]
-        for q in ends:
-            cands = [guess, *(i for i in top if i != guess)] if guess in top else top
-            first[q] = cands[:CANDIDATES_PER_CALL]
-            need.update(((i, q), self.delta) for i in [*lower, *first[q]] if self._open((i, q), self.delta))
-            # The expected winner of q (the first candidate of q + 1): the smallest key its middle points show.
-            shown = [((max(worst[i], (self.checker.answer(self.cache[(i, q)], 0.0) or (False, 0.0))[1]), i))
-                     for i in top if self._open((i, q), self.delta)]
-            guess = min(shown)[1] if shown else -1
-        self._whole(need)
-        # Map 3: the rest of the deciding level at the best key of its first call (what the programme asks
-        # after that call is asked at that key or below).
-        need = {}
-        for q in ends:
-            best: tuple[float, int] | None = None
-            for i in first[q]:
-                ans = self._answer((i, q), self.delta)
-                if ans is not None and ans[0] and (best is None or (max(worst[i], ans[1]), i) < best):
-                    best = (max(worst[i], ans[1]), i)
-            bound = self.delta if best is None else min(self.delta, best[0])
-            need.update(((i, q), bound) for i in top if i not in first[q] and (best is None or (worst[i], i) < best)
-                        and self._open((i, q), bound))
-        self._whole(need)
-
-    def _whole(self, need: dict[tuple[int, int], float]) -> None:
-        """Whole profiles of the spans of ``need`` at their bounds (those not computed at that bound or above)."""
-        spans = sorted((s for s, b in need.items() if s not in self.whole or self.whole[s][1] < b),
-                       key=lambda s: s[0] - s[1])  # longest first: dealt out in turn, the parts cost alike
-        if spans:
-            bounds = [need[s] for s in spans]
-            self.whole.update(zip(spans, zip(self._compute(spans, bounds, None), bounds, strict=True), strict=True))
 
     def admissible(self, spans: Sequence[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
         """:meth:`_Spans.admissible` of the checker at ``delta`` (at most the criterion's bound)."""
         if delta > self.delta:
             raise ValueError(f"bound {delta} above the profiles' {self.delta}")
-        self._get(spans)
-        if self.plan == "all-before" and spans[0][1] > self.start and any(
-                s[0] not in self.near and self._answer(s, delta) is None for s in spans):
-            # The programme asks beyond the levels the stage expected (a run of equal counts ended inside it):
-            # the stage starts again here, from the programme's state now.
-            self._stage(spans)
         out: dict[tuple[int, int], tuple[bool, float]] = {}
         open_: list[tuple[int, int]] = []
-        for s in spans:
-            ans = self._answer(s, delta)
+        for s, pr in zip(spans, self._get(spans), strict=True):
+            ans = self.checker.answer(pr, delta)
             if ans is None:
                 open_.append(s)
             else:
                 out[s] = ans
         if open_:
-            self.checked_here += len(open_)
             out.update(self.checker.admissible(open_, delta))
         return {s: out[s] for s in spans}
 

@@ -30,7 +30,7 @@ from nd_sets import modal_set
 from threadpoolctl import threadpool_limits
 
 from lpv_model_server import ModelSet, align_modes
-from lpv_model_server.alignment import AlignmentResult, aligned_models
+from lpv_model_server.alignment import AlignmentResult
 from lpv_model_server.cli.grid import main
 from lpv_model_server.distributed import (
     IN_PROCESS,
@@ -339,79 +339,6 @@ def test_nd_grid_reduction_search_on_workers_equals_in_process(
     _same_reduction(got, ref)
     assert any(len(r) < n for r, n in zip(ref.retained_axes, ms.grid.shape, strict=True)) and ref.dropped_errors
     assert any(stage == "grid reduction" for stage, _, _ in calls)
-
-
-class _Asking:
-    """An in-process span checker that records every span the programme asks about and the bound it asks at."""
-
-    def __init__(self, checker: Any) -> None:
-        self.checker = checker
-        self.asked: list[tuple[tuple[int, int], float]] = []
-
-    def admissible(self, spans: list[tuple[int, int]], delta: float) -> dict[tuple[int, int], tuple[bool, float]]:
-        self.asked += [(s, delta) for s in spans]
-        return dict(self.checker.admissible(spans, delta))
-
-
-def _interpolant(metric: str, smooth_set: Any, p: int) -> Any:
-    from lpv_model_server import gridding
-
-    ms, _ = smooth_set(p=p, m=4, unstable_mode=True)
-    models, sig = aligned_models(_in_process(align_modes, ms, metric=metric), None)
-    return gridding._Interpolant(models, metric=metric, sigma=sig, tol=1e-8)
-
-
-@pytest.mark.parametrize("metric", ["h2", "hinf"])
-def test_optimal_search_checks_the_open_spans_on_the_workers(local_pair: tuple[Executor, list[tuple[str, int, int]]],
-                                                             metric: str, smooth_set) -> None:
-    # The spans the middle points leave open at the bound the programme asks (admissible ones, and ones rejected
-    # past their middle point) are checked whole on the workers, at the bound the stage expects the programme to
-    # ask them at; the client only decides.  Fails if they are checked here (as before: every open span), or if a
-    # profile read at another bound than it was computed at decides otherwise than in process.
-    from lpv_model_server import gridding
-
-    ex, _ = local_pair
-    interp = _interpolant(metric, smooth_set, 60)
-    asking, ref_evaluated = _Asking(interp), {}
-    ref = _in_process(gridding._optimal, 60, 0.1, asking, ref_evaluated)
-    ahead = gridding._ahead(interp, 0.1, ex, 60, "optimal")
-    assert isinstance(ahead, gridding._Ahead)
-    evaluated: dict[tuple[int, int], float] = {}
-    assert gridding._optimal(60, 0.1, ahead, evaluated) == ref and 2 < len(ref) < 30
-    assert evaluated.keys() == ref_evaluated.keys()
-    assert all(evaluated[s] == pytest.approx(ref_evaluated[s], rel=1e-12, abs=0) for s in ref_evaluated)
-    middle = interp.profiles([s for s, _ in asking.asked], 0.1, gridding.OPTIMAL_DEPTH)
-    left_open = sum(interp.answer(pr, bound) is None for pr, (_, bound) in zip(middle, asking.asked, strict=True))
-    assert left_open > 50 and ahead.checked_here == 0
-
-
-@pytest.mark.parametrize("metric", ["h2", "hinf"])
-def test_whole_profiles_read_at_other_bounds_decide_as_in_process(
-        local_pair: tuple[Executor, list[tuple[str, int, int]]], metric: str, smooth_set) -> None:
-    # A whole profile computed on a worker at one bound, read at another: below it the in-process answer; above it
-    # the in-process answer where a batch above the bound asked rejects the span or the whole span was checked,
-    # else no answer (then the client checks the span itself).  Every answer must be the in-process one.
-    from lpv_model_server import gridding
-
-    ex, _ = local_pair
-    interp = _interpolant(metric, smooth_set, 40)
-    spans = [(i, k) for i in range(0, 38, 3) for k in range(i + 2, 40, 5)]
-    worst = [max(interp.span(i, k).values()) for i, k in spans]
-    levels = [float(b) for b in np.quantile(worst, [0.25, 0.5, 0.75])]  # bounds between the spans' errors
-    delta = 2 * max(worst)
-    for at in levels:
-        ahead = gridding._ahead(interp, delta, ex, 40, "optimal")
-        assert isinstance(ahead, gridding._Ahead)
-        ahead.cache = dict(zip(spans, ahead._compute(spans, [delta] * len(spans), gridding.OPTIMAL_DEPTH),
-                               strict=True))
-        ahead._whole(dict.fromkeys(spans, at))
-        ahead.near = set(range(40))  # every i in the levels expected (no programme here to start a stage again)
-        for bound in (*levels, delta):
-            got, ref = ahead.admissible(spans, bound), interp.admissible(spans, bound)
-            assert [got[s][0] for s in spans] == [ref[s][0] for s in spans]
-            assert [got[s][1] for s in spans] == pytest.approx([ref[s][1] for s in spans], rel=1e-12, abs=0)
-        # Above `at` the spans rejected at `at` by a batch below the bound asked were left to the client.
-        assert 0 < ahead.checked_here < len(spans) * (len(levels) + 1)
 
 
 def test_results_the_client_only_reads_are_not_kept(local_pair: tuple[Executor, list[tuple[str, int, int]]]) -> None:
