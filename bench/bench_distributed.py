@@ -21,10 +21,12 @@ workers' compute seconds), the scheduler's per-task overhead ``o`` (wall time pe
 a no-op function over ``--noop`` items on the same cluster), the client's peak RSS, the objects
 scattered from the client, the speed-up, and an Amdahl projection from these figures:
 
-    T(N) = S + W / N + K(N) o
+    T(N) = S + sum over maps of w / min(N, K_map(N)) + K(N) o
 
-with ``K(N)`` the number of tasks on ``N`` workers (each map of ``L`` units cut into batches of
-``ceil(L / (4 N))``; the search's stages as measured) and ``o`` the measured overhead per task
+with ``w`` a map's share of ``W`` (by its workers' CPU seconds), ``K(N)`` the number of tasks on ``N``
+workers (a map of ``L`` calls cut into batches of ``ceil(L / (4 N))``; a map over the parts of
+``parts(L, least)`` into :func:`~lpv_model_server.distributed.task_count` parts, printed next to the 4 N
+parts per map of before) and ``o`` the measured overhead per task
 (the scheduler handles tasks one after another, so ``K o`` does not shrink with ``N``; transfers
 are not modelled).  ``T(2)`` is printed next to the measured two-worker time.  The machine is
 shared, so the same projection is printed from CPU seconds too (the client's CPU outside maps, the
