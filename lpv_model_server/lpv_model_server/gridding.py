@@ -950,6 +950,8 @@ STAGE_POINTS = 24
 #: Batches of points per span that a stage of the ``"optimal"`` search evaluates: the middle point (on a line
 #: all spans' at once; the bulk of the spans the search asks about are rejected by it).
 OPTIMAL_DEPTH = 1
+#: Fewest points a task of a search's stage evaluates (where a stage has enough): about 0.1 to 0.4 ms each.
+TASK_POINTS = 256
 
 
 class _Ahead:
@@ -1031,7 +1033,10 @@ class _Ahead:
             # Spans dealt out to the parts in turn: a stage's spans grow longer (and dearer: an
             # admissible span costs its length) from first to last, so consecutive slices would
             # leave one task with most of the work.
-            n = len(self.executor.parts(len(keys)))
+            # Parts of at least TASK_POINTS points (a whole span's are its dropped points), so that on many workers
+            # a stage is not cut into tasks not much dearer than the scheduler's cost of one.
+            points = len(keys) if self.plan == "all-before" or self.task is _pair_norms else sum(k - i for i, k in keys)
+            n = len(self.executor.parts(points, TASK_POINTS))
             groups = [keys[q::n] for q in range(n)]
             how = {} if self.task is _pair_norms else {
                 "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}
