@@ -1036,7 +1036,7 @@ class _Ahead:
             # Parts of at least TASK_POINTS points (a whole span's are its dropped points), so that on many workers
             # a stage is not cut into tasks not much dearer than the scheduler's cost of one.
             points = len(keys) if self.plan == "all-before" or self.task is _pair_norms else sum(k - i for i, k in keys)
-            n = len(self.executor.parts(points, TASK_POINTS))
+            n = min(len(keys), len(self.executor.parts(points, TASK_POINTS)))  # (whole spans: no empty group)
             groups = [keys[q::n] for q in range(n)]
             how = {} if self.task is _pair_norms else {
                 "bound": self.delta, "depth": OPTIMAL_DEPTH if self.plan == "all-before" else None}

@@ -39,6 +39,7 @@ from lpv_model_server.distributed import (
     DaskExecutor,
     Executor,
     open_executor,
+    task_count,
 )
 from lpv_model_server.gridding import GridReduction, agssd
 from lpv_model_server.io import load_model_set, save_grid, save_model_set
@@ -466,3 +467,14 @@ def test_local_workers_take_large_temporaries_from_the_heap(
     ex.client.run(faults_of_temporaries, 5, 1 << 20)  # the heap grows once
     faults = ex.client.run(faults_of_temporaries, 200, 1 << 20)
     assert len(faults) == 2 and all(n < 5000 for n in faults.values()), faults
+
+
+def test_task_count_follows_the_workers_and_the_least_work_per_task() -> None:
+    # TASKS_PER_WORKER per worker, capped by the units of work and by the parts of at least `least` units (closed
+    # form of the rule in DaskExecutor.parts' docstring).
+    assert task_count(1000, 2) == 2 * TASKS_PER_WORKER
+    assert task_count(5, 2) == 5  # never more parts than units
+    assert task_count(1000, 128, least=256) == 3  # 1000 // 256 parts of at least 256
+    assert task_count(1000, 1, least=256) == min(TASKS_PER_WORKER, 3)
+    assert task_count(100, 128, least=256) == 1  # one part, even below `least`
+    assert task_count(0, 2) == 0
