@@ -76,6 +76,30 @@ def test_corner_weights_sum_to_one_and_match_products() -> None:
     np.testing.assert_allclose(w[:, 5], t[:, 0] * (1 - t[:, 1]) * t[:, 2], rtol=1e-15)
 
 
+def test_corner_and_cell_weights_of_one_point() -> None:
+    # Closed forms for t = (0.3, 0.5) with the corners in C order (axis 0 the leading bit): the products
+    # (1 - t0 or t0)(1 - t1 or t1), and width_a times their derivative along axis a, zero on a one-value axis
+    # (width 0), whose corners are the same point.
+    from lpv_model_server.parameter_grid import cell_weights
+
+    want = [0.7 * 0.5, 0.7 * 0.5, 0.3 * 0.5, 0.3 * 0.5]
+    w = corner_weights(np.array([0.3, 0.5]))  # one point: shape (k,) -> (2^k,)
+    assert w.shape == (4,)
+    np.testing.assert_allclose(w, want, rtol=1e-15)
+    corner, slopes = cell_weights([0.3, 0.5], [2.0, 0.0])
+    np.testing.assert_allclose(corner, want, rtol=1e-15)
+    np.testing.assert_array_equal(slopes, [[-0.5, -0.5, 0.5, 0.5], [0.0, 0.0, 0.0, 0.0]])
+
+
+def test_a_grid_copied_through_its_reduction_is_equal() -> None:
+    # A grid travels to Dask workers as its axes (__reduce__); copy.deepcopy goes through the same reduction.
+    import copy
+
+    grid = ParameterGrid(AXES)
+    clone = copy.deepcopy(grid)
+    assert clone == grid and clone is not grid and clone.describe(7) == grid.describe(7)
+
+
 def test_modelset_on_grid_and_one_axis_accessors() -> None:
     grid, arr = _grid_set(AXES)
     ms = grid.models
