@@ -20,6 +20,7 @@ from __future__ import annotations
 import ast
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -188,9 +189,13 @@ def test_the_launch_file_declares_and_uses_its_arguments() -> None:
 
 def _run(cmd: list[str], domain_id: int, context: Any, fqn: str, names: list[str]) -> tuple[dict[str, Any], str]:
     """Run ``cmd``; the node ``fqn``'s values of the parameters ``names`` (GetParameters) once its model
-    topic ``<namespace>/lpv/model`` exists; then SIGINT: the values and what the node wrote to stderr."""
-    proc = subprocess.Popen(cmd, env=rosenv.ros_env(ROS_DOMAIN_ID=str(domain_id)), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    topic ``<namespace>/lpv/model`` exists; then SIGINT: the values and what the node wrote to stderr.
+
+    The node's stderr goes to a file, not a pipe: at ``--log-level debug`` rcl and the middleware write about
+    7 kB/s, so a pipe read only at the end (64 KiB) would fill within seconds and stall the node in a write."""
+    log = tempfile.TemporaryFile(mode="w+")
+    proc = subprocess.Popen(cmd, env=rosenv.ros_env(ROS_DOMAIN_ID=str(domain_id)), stdout=subprocess.DEVNULL,
+                            stderr=log, text=True)
     node = rclpy.create_node("lpv_test_launch", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -198,7 +203,7 @@ def _run(cmd: list[str], domain_id: int, context: Any, fqn: str, names: list[str
 
     def until(cond: Callable[[], bool], what: str) -> None:
         while not cond():
-            assert proc.poll() is None, f"the node exited while waiting for {what}: {proc.communicate()[1]}"
+            assert proc.poll() is None, f"the node exited while waiting for {what}: {_text(log)}"
             assert time.monotonic() < deadline, f"timed out waiting for {what}"
             executor.spin_once(timeout_sec=0.05)
 
@@ -213,9 +218,17 @@ def _run(cmd: list[str], domain_id: int, context: Any, fqn: str, names: list[str
         until(lambda: topic in dict(node.get_topic_names_and_types()), f"the topic {topic}")
     finally:
         node.destroy_node()
-        code, err = stop_node(proc)
+        code, _ = stop_node(proc)
+        err = _text(log)
+        log.close()
     assert code == 0 and "Traceback" not in err, err
     return values, err
+
+
+def _text(log: Any) -> str:
+    """Everything written to the temporary file ``log`` so far."""
+    log.seek(0)
+    return str(log.read())
 
 
 def test_the_launch_arguments_reach_the_node(tmp_path: Path, domain_id: int, ros_context: Any) -> None:
