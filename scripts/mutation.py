@@ -397,8 +397,6 @@ def run(work: Path, *, jobs: int, retest: bool, only: Path | None, lines: bool) 
                            *names], cwd=work, env=env).returncode
     print(f"[mutation] {module}: mutmut exit code {code}, {len(names) or 'all'} mutants, "
           f"wall time {time.monotonic() - start:.0f} s", file=sys.stderr)
-    if work.parent.name == ".mutation":
-        save_results(work)
 
 
 def main(argv: list[str]) -> int:
@@ -427,10 +425,10 @@ def main(argv: list[str]) -> int:
             only = staging(args.survivors_of, module) if args.survivors_of else None
         if not args.report:
             run(work, jobs=args.jobs, retest=args.retest_survivors, only=only, lines=not args.all_tests)
+        if args.base is None:
+            save_results(work)
         if only is None:
             res.update(results(work))
-            if args.base is None:
-                save_results(work)
         else:
             before.update(results(only))
             res.update(combined(only, work))

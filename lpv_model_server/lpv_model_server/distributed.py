@@ -66,6 +66,8 @@ def task_count(total: int, workers: int, least: int = 1) -> int:
     (on many workers tasks not much dearer than the scheduler's cost of a task would cost more than they
     spread), one at least."""
     return min(total, TASKS_PER_WORKER * workers, max(1, total // max(1, least)))
+
+
 #: MALLOC_TRIM_THRESHOLD_ of the workers of a local cluster (bytes; see :func:`open_executor`).
 MALLOC_TRIM_BYTES = 1 << 27
 #: MALLOC_MMAP_THRESHOLD_ of the workers of a local cluster (bytes): glibc's largest (32 MiB on 64 bits).
